@@ -1,0 +1,1 @@
+"""empc: explicit model predictive control for power-electronic drives."""

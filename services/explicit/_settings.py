@@ -1,0 +1,47 @@
+"""Every tolerance and default of the compiler core, in one place.
+
+All tolerances are absolute and apply to the *scaled* parameter space (the
+parameter box mapped to [-1, 1]^nθ), so they are independent of the units of θ.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+#: Chebyshev radius below which a polytope counts as lower-dimensional (empty interior).
+RADIUS_TOL = 1e-7
+#: Slack below which a constraint counts as active at a point.
+ACTIVE_TOL = 1e-9
+#: Multiplier above which an active constraint counts as strongly active.
+MULTIPLIER_TOL = 1e-9
+#: Tolerance when deciding that an inequality is redundant (implied by the others).
+REDUNDANCY_TOL = 1e-9
+#: Relative singular-value threshold for the linear independence (LICQ) of active rows.
+LICQ_TOL = 1e-10
+#: Distance stepped across a facet (scaled units) to reach the neighbouring region.
+FACET_STEP = 1e-5
+#: Slack allowed when testing whether θ lies in a region or in the feasible set (scaled units).
+MEMBERSHIP_TOL = 1e-8
+#: Smallest eigenvalue of H (relative to the largest) accepted as positive definite.
+PD_TOL = 1e-12
+#: Two affine laws whose coefficients differ by less than this (relative) are one law.
+LAW_MERGE_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    """Limits and options of :func:`services.explicit.solve`.
+
+    Attributes
+    ----------
+    max_regions:
+        Abort with :class:`RegionLimitExceeded` once more critical regions than this are found.
+    time_limit:
+        Abort with :class:`TimeLimitExceeded` after this many seconds of exploration.
+    progress_every:
+        Call the progress callback after every this many regions.
+    """
+
+    max_regions: int = 100_000
+    time_limit: float = 600.0
+    progress_every: int = 25
