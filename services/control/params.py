@@ -1,0 +1,100 @@
+"""Paper A's parameters in one place: the drive of Table 2 and the controller gains of Table 3.
+
+Every controller of this package takes a :class:`PaperAParameters`; the names follow the paper
+(K_ρ → ``K_rho``, κ1 → ``kappa1``, N_p → ``N_p`` …). SI units throughout: speeds in rad/s,
+currents in A, torques in Nm, times in s.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+#: Rated torque of paper A's 30 W, 3000 rpm machine, 30 W / (3000 rpm in rad/s); the reference of
+#: the torque ripple factor (43).
+TAU_RATED = 0.0955
+#: rpm per rad/s, for the report-facing metrics only (inside, speed is rad/s).
+RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
+
+
+@dataclass(frozen=True)
+class PaperAParameters:
+    """The PMSM drive (Table 2), the loop timing (Section V) and the EMPSC/PDOB gains (Table 3).
+
+    Attributes
+    ----------
+    P_rated, V_dc, n_rated_rpm: rated power (W), DC bus (V) and rated speed (rpm).
+    i_q_max: current limit (A); the speed loop clamps i_q_ref to ±i_q_max, (36).
+    p: pole pairs.
+    K_t: torque constant (Nm/A), T_E = K_t i_q (4).
+    R_s, L_d, L_q: stator resistance (Ω) and inductances (H).
+    J, F: inertia (kg·m²) and viscous friction (Nm·s/rad) of the mechanics (2).
+    T_s: speed-loop period (s); T_s_current: current-loop period (s).
+    K_rho, kappa1, kappa2: PDOB gains, (14) and the margin κ1 ≤ K_x ≤ κ2 of (21).
+    harmonics: electrical orders n the PDOB estimates (Appendix A: 2, 6, 12).
+    N_p: prediction horizon; q_weight, r_weight: Q = q_weight·I, R = r_weight·I of (29).
+    pi_cutoff_hz: cut-off of the PI speed loop tuned by pole-zero cancellation (Section V-B).
+    current_bandwidth_hz: bandwidth of the inner PI current loops.
+    """
+
+    P_rated: float = 30.0
+    V_dc: float = 24.0
+    n_rated_rpm: float = 3000.0
+    i_q_max: float = 6.5
+    p: int = 5
+    K_t: float = 0.0613
+    R_s: float = 1.4
+    L_d: float = 1.12e-3
+    L_q: float = 1.12e-3
+    J: float = 3.386e-4
+    F: float = 6e-4
+    T_s: float = 0.5e-3
+    T_s_current: float = 50e-6
+    K_rho: float = 25.0
+    kappa1: float = 5.0
+    kappa2: float = 30.0
+    harmonics: tuple[int, ...] = (2, 6, 12)
+    N_p: int = 8
+    q_weight: float = 1.0
+    r_weight: float = 0.01
+    pi_cutoff_hz: float = 125.0
+    current_bandwidth_hz: float = 1000.0
+
+    @property
+    def a(self) -> float:
+        """a = −F/J of the speed model (6)."""
+        return -self.F / self.J
+
+    @property
+    def b(self) -> float:
+        """b = K_t/J of the speed model (6)."""
+        return self.K_t / self.J
+
+    @property
+    def A(self) -> float:
+        """A = 1 + a T_s, forward-Euler discretisation (24)."""
+        return 1.0 + self.a * self.T_s
+
+    @property
+    def B(self) -> float:
+        """B = b T_s, forward-Euler discretisation (24)."""
+        return self.b * self.T_s
+
+    @property
+    def psi_f(self) -> float:
+        """Permanent-magnet flux linkage ψ_f = K_t / (1.5 p), from (4)."""
+        return self.K_t / (1.5 * self.p)
+
+    @property
+    def i_q_min(self) -> float:
+        """Lower current limit of (36), −i_q_max."""
+        return -self.i_q_max
+
+    @property
+    def omega_rated(self) -> float:
+        """Rated mechanical speed (rad/s)."""
+        return self.n_rated_rpm / RPM_PER_RAD_S
+
+
+#: The values of Tables 2 and 3.
+PAPER_A = PaperAParameters()
