@@ -1,0 +1,87 @@
+"""Zenoh configuration and sessions for the empc nodes.
+
+The default is peer-to-peer on loopback with multicast scouting off, so one machine needs no
+router: every peer listens on an ephemeral loopback port and also tries to listen on the
+rendezvous port (``DEFAULT_PORT``); the first peer up gets it. Every peer connects to the
+rendezvous port, retrying, and gossip scouting tells the peers of each other, so they form a full
+mesh that outlives the peer holding the rendezvous port.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import pathlib
+
+import zenoh
+
+from services.bus._settings import DEFAULT_PORT, ENV_CONFIG, ENV_PORT, LOOPBACK
+
+
+def peer_config(port: int = DEFAULT_PORT, host: str = LOOPBACK) -> zenoh.Config:
+    """The default configuration: a peer on ``host`` meeting the others at ``host:port``."""
+    rendezvous = f"tcp/{host}:{port}"
+    config = zenoh.Config()
+    settings = {
+        "mode": "peer",
+        "listen/endpoints": [rendezvous, f"tcp/{host}:0"],
+        # Losing the race for the rendezvous port is the normal case for every peer but the first.
+        "listen/exit_on_failure": False,
+        "connect/endpoints": [rendezvous],
+        "connect/exit_on_failure": False,
+        # Do not wait for the rendezvous at open: the node may be the first one up.
+        "connect/timeout_ms": 0,
+        "scouting/multicast/enabled": False,
+        "scouting/gossip/enabled": True,
+    }
+    for key, value in settings.items():
+        config.insert_json5(key, json.dumps(value))
+    return config
+
+
+def load_config(path: str | os.PathLike[str]) -> zenoh.Config:
+    """A configuration from a JSON5 file such as those in deploy/zenoh/."""
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"Zenoh configuration {path} does not exist")
+    return zenoh.Config.from_file(str(path))
+
+
+def resolve_config(
+    config_path: str | os.PathLike[str] | None = None, port: int | None = None
+) -> zenoh.Config:
+    """The configuration a node uses.
+
+    A file (``config_path``, else ``$EMPC_ZENOH_CONFIG``) wins; otherwise the default peer
+    configuration on ``port``, else ``$EMPC_ZENOH_PORT``, else ``DEFAULT_PORT``.
+    """
+    config_path = config_path or os.environ.get(ENV_CONFIG)
+    if config_path:
+        return load_config(config_path)
+    if port is None:
+        port = int(os.environ.get(ENV_PORT, DEFAULT_PORT))
+    return peer_config(port)
+
+
+def open_session(config: zenoh.Config | None = None) -> zenoh.Session:
+    """Open a Zenoh session with ``config``, or with :func:`resolve_config`'s choice when None."""
+    return zenoh.open(config if config is not None else resolve_config())
+
+
+def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add ``--zenoh-config`` and ``--zenoh-port`` to a node's command."""
+    group = parser.add_argument_group("Zenoh")
+    group.add_argument(
+        "--zenoh-config", metavar="FILE", default=None,
+        help=f"JSON5 configuration file (default: ${ENV_CONFIG}, else a loopback peer)",
+    )
+    group.add_argument(
+        "--zenoh-port", metavar="PORT", type=int, default=None,
+        help=f"rendezvous port of the loopback peers (default: ${ENV_PORT}, else {DEFAULT_PORT})",
+    )
+
+
+def config_from_args(args: argparse.Namespace) -> zenoh.Config:
+    """The configuration chosen by the options of :func:`add_zenoh_arguments`."""
+    return resolve_config(args.zenoh_config, args.zenoh_port)
