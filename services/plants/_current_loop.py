@@ -1,0 +1,91 @@
+"""Field-oriented current control inside the drive: d-q PI loops, decoupling, SV-PWM limit."""
+
+from __future__ import annotations
+
+import math
+
+
+def svpwm_limit(u_alpha: float, u_beta: float, u_DC: float) -> tuple[float, float]:
+    """Clip a voltage vector to the SV-PWM linear range |u| ≤ u_DC/√3 (V), keeping its direction.
+
+    The averaged inverter then delivers the clipped vector exactly over the PWM period.
+    """
+    u_max = u_DC / math.sqrt(3.0)
+    mag = math.hypot(u_alpha, u_beta)
+    if mag <= u_max:
+        return u_alpha, u_beta
+    k = u_max / mag
+    return k * u_alpha, k * u_beta
+
+
+class CurrentLoop:
+    """d-q PI current controllers of a FOC drive, run every T_c seconds.
+
+    Tuning by pole-zero cancellation at bandwidth ω_c: the zero K_i/K_p = R_s/L cancels the electrical
+    pole, leaving the open loop ω_c/s, so K_p = ω_c L and K_i = ω_c R_s.
+
+    Decoupling: u_d = PI_d − ω̂_e L_q i_q and u_q = PI_q + ω̂_e (L_d i_d + ψ_f), from paper A (1), with the
+    measured currents and the estimated electrical speed ω̂_e.
+
+    Computation delay: the voltage computed from the samples at t_k is applied over [t_{k+1}, t_{k+2}].
+    Its mid-point lies 1.5 T_c after the sample, so the inverse Park transform uses θ̂_e + 1.5 ω̂_e T_c;
+    the caller holds the result for one period.
+
+    Anti-windup: when the SV-PWM limit clips the vector, each integrator is set back by the voltage that
+    was clipped off its axis (back-calculation with a one-period tracking time), so that it never
+    integrates beyond what the inverter can apply.
+
+    Parameters
+    ----------
+    R_s, L_d, L_q, psi_f: machine parameters (Ω, H, H, Wb).
+    u_DC: DC-bus voltage (V).
+    T_c: period (s).
+    bandwidth_hz: closed-loop bandwidth f_c (Hz), ω_c = 2π f_c.
+    """
+
+    def __init__(
+        self, R_s: float, L_d: float, L_q: float, psi_f: float, u_DC: float, T_c: float, bandwidth_hz: float
+    ) -> None:
+        w_c = 2.0 * math.pi * bandwidth_hz
+        self.K_p_d = w_c * L_d
+        self.K_p_q = w_c * L_q
+        self.K_i = w_c * R_s
+        self.L_d = L_d
+        self.L_q = L_q
+        self.psi_f = psi_f
+        self.u_DC = u_DC
+        self.T_c = T_c
+        self.reset()
+
+    def reset(self) -> None:
+        """Zero both integrators."""
+        self.I_d = 0.0
+        self.I_q = 0.0
+
+    def update(
+        self, i_d_ref: float, i_q_ref: float, i_d: float, i_q: float, theta_e: float, omega_e: float
+    ) -> tuple[float, float]:
+        """One period: references and measured currents (A), measured angle (rad) and speed (rad/s).
+
+        Returns the stationary-frame voltage (u_α, u_β) (V) to apply over the next period.
+        """
+        e_d = i_d_ref - i_d
+        e_q = i_q_ref - i_q
+        u_d = self.K_p_d * e_d + self.I_d - omega_e * self.L_q * i_q
+        u_q = self.K_p_q * e_q + self.I_q + omega_e * (self.L_d * i_d + self.psi_f)
+        theta = theta_e + 1.5 * omega_e * self.T_c
+        c = math.cos(theta)
+        s = math.sin(theta)
+        u_alpha = u_d * c - u_q * s
+        u_beta = u_d * s + u_q * c
+        ua_lim, ub_lim = svpwm_limit(u_alpha, u_beta, self.u_DC)
+        k_i_T = self.K_i * self.T_c
+        if ua_lim == u_alpha and ub_lim == u_beta:
+            self.I_d += k_i_T * e_d
+            self.I_q += k_i_T * e_q
+        else:
+            # the clip scales the vector, so the same factor applies to u_d and u_q
+            scale = math.hypot(ua_lim, ub_lim) / math.hypot(u_alpha, u_beta)
+            self.I_d += k_i_T * e_d + (scale - 1.0) * u_d
+            self.I_q += k_i_T * e_q + (scale - 1.0) * u_q
+        return ua_lim, ub_lim

@@ -1,0 +1,214 @@
+"""The PMSM drive of paper A as the speed controller sees it: i_q_ref in, one measurement per T_s out."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from services.control.base import SpeedSample
+
+from ._current_loop import CurrentLoop
+from ._machine import PMSMModel
+from ._params import DriveConfig, PMSMParams, RippleConfig
+from ._sensors import FOAW, TWO_PI, CurrentSensors, Encoder
+
+_SQRT3 = math.sqrt(3.0)
+_PHASE_B = -2.0 * math.pi / 3.0
+
+
+@dataclass(frozen=True)
+class LoadProfile:
+    """Load torque T_L (Nm) of paper A (2), on over t_on ≤ t < t_off.
+
+    None for t_on means from the start, None for t_off means to the end. The load is a signed torque
+    opposing positive rotation, like the paper's powder clutch at positive speed.
+    """
+
+    T_L: float = 0.0
+    t_on: float | None = None
+    t_off: float | None = None
+
+    def __call__(self, t: float) -> float:
+        """T_L at time t (s)."""
+        if self.t_on is not None and t < self.t_on:
+            return 0.0
+        if self.t_off is not None and t >= self.t_off:
+            return 0.0
+        return self.T_L
+
+
+@dataclass(frozen=True)
+class TruthBatch:
+    """The drive's internal signals over one speed period, one entry per current-loop step.
+
+    Each entry is the state at the end of a current-loop step (the `truth` bus message).
+
+    Attributes
+    ----------
+    t: time (s), shape (n,).
+    theta_e: true electrical angle, wrapped to [0, 2π) (rad).
+    omega_m: true mechanical speed (rad/s).
+    tau_m: generated torque T_E + T_R (Nm).
+    i_abc: true phase currents (A), shape (n, 3).
+    i_dq: true d-q currents (A), shape (n, 2).
+    """
+
+    t: np.ndarray
+    theta_e: np.ndarray
+    omega_m: np.ndarray
+    tau_m: np.ndarray
+    i_abc: np.ndarray
+    i_dq: np.ndarray
+
+
+class PMSMDrive:
+    """PMSM, averaged SV-PWM inverter, sensors and FOC current loop of paper A, stepped per speed period.
+
+    One :meth:`step` takes the q-axis current reference of the speed controller and advances n_c
+    current-loop periods (10 × 50 µs = T_s = 0.5 ms). Per current-loop period the drive
+
+    1. samples the phase currents (with sensor offset, gain error and noise) and the encoder;
+    2. runs the d-q PI current loop (i_d_ref = 0) on those samples;
+    3. applies the voltage computed one period earlier (computation delay), which the averaged inverter
+       holds in the stationary frame, and integrates the machine with RK4 (see :mod:`._machine`).
+
+    At the end of the speed period FOAW turns the encoder position into the measured speed.
+
+    Parameters
+    ----------
+    params: machine parameters (Table 2).
+    ripple: torque ripple causes and their amplitudes.
+    config: timing, current-loop tuning, sensors and integration.
+    seed: seed of the current-sensor noise; equal seeds give bit-identical runs.
+    load: load-torque profile, also settable later through the ``load`` attribute.
+    """
+
+    def __init__(
+        self,
+        params: PMSMParams | None = None,
+        ripple: RippleConfig | None = None,
+        config: DriveConfig | None = None,
+        seed: int = 0,
+        load: LoadProfile | None = None,
+    ) -> None:
+        self.params = params if params is not None else PMSMParams()
+        self.ripple = ripple if ripple is not None else RippleConfig()
+        self.config = config if config is not None else DriveConfig()
+        self.seed = seed
+        self.load = load if load is not None else LoadProfile()
+        p, c = self.params, self.config
+        self.model = PMSMModel(p, self.ripple)
+        self.encoder = Encoder(c.encoder_counts, p.p)
+        self.foaw = FOAW(c.T_s, c.foaw_window_max, c.foaw_noise_bound * self.encoder.quantum)
+        r = self.ripple
+        self.sensors = CurrentSensors(r.offset_a, r.offset_b, r.gain_a, r.gain_b)
+        self.current_loop = CurrentLoop(p.R_s, p.L_d, p.L_q, p.psi_f, p.u_DC, c.T_c, c.current_bandwidth_hz)
+        self.reset()
+
+    @property
+    def T_s(self) -> float:
+        """Speed-loop period (s)."""
+        return self.config.T_s
+
+    def reset(self) -> None:
+        """Standstill at θ = 0, zero currents, zero voltage, fresh noise from the seed."""
+        self._rng = np.random.default_rng(self.seed)
+        self._x = (0.0, 0.0, 0.0, 0.0)
+        self._t = 0.0
+        self._k = 0
+        self._u_pending = (0.0, 0.0)
+        self.current_loop.reset()
+        count = self.encoder.count(0.0)
+        self.foaw.reset(self.encoder.theta_m(count))
+        self._omega_hat = 0.0
+        self._sample_currents(self._noise(2), 0)
+        self._sample = SpeedSample(0.0, self._theta_hat, 0.0, self._i_d_hat, self._i_q_hat)
+
+    def _noise(self, n: int) -> list[float]:
+        return (self.config.current_noise_std * self._rng.standard_normal(n)).tolist()
+
+    @property
+    def sample(self) -> SpeedSample:
+        """The latest measurement: at t = 0 after a reset, else the one :meth:`step` returned last."""
+        return self._sample
+
+    def _sample_currents(self, noise: list[float], j: int) -> None:
+        """Sample phase currents and encoder at the current state; keep the measured d-q currents."""
+        i_d, i_q, _, th = self._x
+        i_a, i_b, _ = _phase_currents(i_d, i_q, th)
+        ia_m, ib_m = self.sensors.measure(i_a, i_b, noise[j], noise[j + 1])
+        self._count = self.encoder.count(th / self.params.p)
+        theta_hat = self.encoder.theta_e(self._count)
+        # Clarke with i_c = −i_a − i_b, then Park at the encoder angle
+        i_alpha = ia_m
+        i_beta = (ia_m + 2.0 * ib_m) / _SQRT3
+        c = math.cos(theta_hat)
+        s = math.sin(theta_hat)
+        self._theta_hat = theta_hat
+        self._i_d_hat = i_alpha * c + i_beta * s
+        self._i_q_hat = i_beta * c - i_alpha * s
+
+    def step(self, i_q_ref: float) -> tuple[SpeedSample, TruthBatch]:
+        """Advance one speed period T_s with the q-axis current reference i_q_ref (A).
+
+        Returns the measurement at the end of the period and the truth at every current-loop step.
+        """
+        cfg = self.config
+        n_c = cfg.n_c
+        h = cfg.T_c / cfg.n_sub
+        n_sub = cfg.n_sub
+        p = self.params.p
+        integrate = self.model.integrate
+        torque = self.model.torque
+        loop = self.current_loop.update
+        load = self.load
+        noise = self._noise(2 * n_c)
+        omega_e_hat = p * self._omega_hat
+        t_list, th_list, w_list, tau_list, iabc_list, idq_list = [], [], [], [], [], []
+        for j in range(n_c):
+            u_next = loop(0.0, i_q_ref, self._i_d_hat, self._i_q_hat, self._theta_hat, omega_e_hat)
+            u_alpha, u_beta = self._u_pending
+            self._u_pending = u_next
+            T_L = load(self._t)
+            self._x = integrate(self._x, u_alpha, u_beta, T_L, h, n_sub)
+            self._k += 1
+            self._t = self._k * cfg.T_c
+            i_d, i_q, w, th = self._x
+            self._sample_currents(noise, 2 * j)
+            t_list.append(self._t)
+            th_list.append(th % TWO_PI)
+            w_list.append(w)
+            tau_list.append(torque(i_d, i_q, th))
+            iabc_list.append(_phase_currents(i_d, i_q, th))
+            idq_list.append((i_d, i_q))
+        self._omega_hat = self.foaw.update(self.encoder.theta_m(self._count))
+        self._sample = SpeedSample(self._t, self._theta_hat, self._omega_hat, self._i_d_hat, self._i_q_hat)
+        truth = TruthBatch(
+            t=np.array(t_list),
+            theta_e=np.array(th_list),
+            omega_m=np.array(w_list),
+            tau_m=np.array(tau_list),
+            i_abc=np.array(iabc_list),
+            i_dq=np.array(idq_list),
+        )
+        return self._sample, truth
+
+    def to_dict(self) -> dict:
+        """The full configuration, for the outputs to carry: parameters, ripple, timing, seed, load."""
+        return {
+            "params": dataclasses.asdict(self.params),
+            "ripple": dataclasses.asdict(self.ripple),
+            "config": dataclasses.asdict(self.config),
+            "seed": self.seed,
+            "load": dataclasses.asdict(self.load),
+        }
+
+
+def _phase_currents(i_d: float, i_q: float, theta_e: float) -> tuple[float, float, float]:
+    """Inverse amplitude-invariant Park transform: (i_a, i_b, i_c) (A) from (i_d, i_q) at θ_e."""
+    i_a = i_d * math.cos(theta_e) - i_q * math.sin(theta_e)
+    i_b = i_d * math.cos(theta_e + _PHASE_B) - i_q * math.sin(theta_e + _PHASE_B)
+    return i_a, i_b, -i_a - i_b

@@ -1,0 +1,141 @@
+"""Parameters of the PMSM drive emulator of paper A, and every default of the plant in one place.
+
+Three frozen dataclasses describe a drive completely:
+
+- :class:`PMSMParams`: the machine and its supply (paper A, Table 2);
+- :class:`RippleConfig`: the physical causes of torque ripple (paper A, Appendix A), all amplitudes;
+- :class:`DriveConfig`: loop timing, current-loop tuning, sensors and the integrator sub-step.
+
+SI units throughout: A, V, Ω, H, Nm, kg·m², s, rad.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+#: Rated torque of the 30 W, 3000 rpm machine (Nm): 30 W / (3000 rpm in rad/s).
+TAU_RATED = 30.0 / (3000.0 * 2.0 * math.pi / 60.0)
+
+#: Current-loop period T_c (s), paper A Section V.
+T_CURRENT = 50e-6
+#: Current-loop periods per speed-loop period: T_s = 10 T_c = 0.5 ms, paper A Section V.
+CURRENT_STEPS_PER_SPEED_STEP = 10
+#: RK4 sub-steps per current-loop period. The convergence test (tests/plants) measures the global error
+#: against solve_ivp (rtol 1e-10) for the worst case the scenarios reach, 3000 rpm with every ripple
+#: source on: 2 sub-steps (25 µs) keep the current error below 1e-6 A and the speed error below 1e-8 rad/s.
+RK4_SUBSTEPS = 2
+#: Bandwidth of the d-q PI current loops (Hz), tuned by pole-zero cancellation, paper A Section V.
+CURRENT_BANDWIDTH_HZ = 1000.0
+#: Incremental encoder resolution (counts per mechanical revolution), paper A Section V.
+ENCODER_COUNTS = 20000
+#: Longest FOAW window, in speed-loop samples (10 ms at T_s = 0.5 ms).
+FOAW_WINDOW_MAX = 20
+#: FOAW noise bound d, in encoder counts: a floor-quantised position is off by less than one count.
+FOAW_NOISE_BOUND_COUNTS = 1.0
+#: Standard deviation of the white noise on each phase-current sample (A), an ADC noise floor.
+CURRENT_NOISE_STD = 2e-3
+
+
+@dataclass(frozen=True)
+class PMSMParams:
+    """The surface-mounted PMSM and its inverter supply, paper A Table 2.
+
+    Attributes
+    ----------
+    p: pole pairs.
+    K_t: torque constant (Nm/A); T_E = K_t i_q, paper A (4).
+    R_s: stator resistance per phase (Ω).
+    L_d, L_q: d- and q-axis inductances (H).
+    J: total inertia (kg·m²); F: viscous friction (Nm·s/rad), paper A (2).
+    u_DC: DC-bus voltage (V).
+    i_max: current limit (A).
+    """
+
+    p: int = 5
+    K_t: float = 0.0613
+    R_s: float = 1.4
+    L_d: float = 1.12e-3
+    L_q: float = 1.12e-3
+    J: float = 3.386e-4
+    F: float = 6e-4
+    u_DC: float = 24.0
+    i_max: float = 6.5
+
+    @property
+    def psi_f(self) -> float:
+        """Permanent-magnet flux linkage ψ_f = K_t / (1.5 p) (Wb), from paper A (4)."""
+        return self.K_t / (1.5 * self.p)
+
+    @property
+    def u_max(self) -> float:
+        """Largest voltage vector of the SV-PWM linear range, u_DC/√3 (V, phase peak)."""
+        return self.u_DC / math.sqrt(3.0)
+
+
+@dataclass(frozen=True)
+class RippleConfig:
+    """Every cause of torque ripple of the emulator and its amplitude, paper A Appendix A.
+
+    The generated torque is τ_m = T_E + T_R, paper A (2)–(5); T_R is never added by hand, it follows
+    from the causes below.
+
+    Attributes
+    ----------
+    T_cog_6, T_cog_12: cogging torque (Nm) at electrical orders 6 and 12, paper A (44):
+        T_cog = T_cog_6 sin 6θ_e + T_cog_12 sin 12θ_e (6 slots, 10 poles: m = 30 per mechanical
+        revolution, 6 per electrical one).
+    psi_5, psi_7, psi_11, psi_13: harmonics of the phase PM flux linkage, per unit of ψ_f:
+        ψ_a(θ_e) = ψ_f (cos θ_e + Σ_n psi_n cos nθ_e). The n-th gives an n·psi_n back-EMF harmonic and,
+        in the d-q frame, flux and torque at orders 6 and 12, paper A (45).
+    offset_a, offset_b: DC offsets of the phase-a and phase-b current sensors (A); the current loop
+        regulates the wrong currents, which gives torque at order 1.
+    gain_a, gain_b: relative gain errors of the two current sensors; they unbalance the true currents,
+        which gives torque at order 2, paper A (46).
+    """
+
+    T_cog_6: float = 0.0
+    T_cog_12: float = 0.0
+    psi_5: float = 0.0
+    psi_7: float = 0.0
+    psi_11: float = 0.0
+    psi_13: float = 0.0
+    offset_a: float = 0.0
+    offset_b: float = 0.0
+    gain_a: float = 0.0
+    gain_b: float = 0.0
+
+    @classmethod
+    def none(cls) -> RippleConfig:
+        """An ideal drive: sinusoidal flux, no cogging, perfect current sensors."""
+        return cls()
+
+
+@dataclass(frozen=True)
+class DriveConfig:
+    """Timing, current-loop tuning, sensors and integration of the drive emulator.
+
+    Attributes
+    ----------
+    T_c: current-loop period (s). n_c: current-loop periods per speed-loop period (T_s = n_c T_c).
+    n_sub: RK4 sub-steps per current-loop period.
+    current_bandwidth_hz: PI current-loop bandwidth (Hz), pole-zero cancellation.
+    encoder_counts: encoder counts per mechanical revolution.
+    foaw_window_max: longest FOAW window (speed-loop samples).
+    foaw_noise_bound: FOAW noise bound d (encoder counts).
+    current_noise_std: white noise on each phase-current sample (A).
+    """
+
+    T_c: float = T_CURRENT
+    n_c: int = CURRENT_STEPS_PER_SPEED_STEP
+    n_sub: int = RK4_SUBSTEPS
+    current_bandwidth_hz: float = CURRENT_BANDWIDTH_HZ
+    encoder_counts: int = ENCODER_COUNTS
+    foaw_window_max: int = FOAW_WINDOW_MAX
+    foaw_noise_bound: float = FOAW_NOISE_BOUND_COUNTS
+    current_noise_std: float = CURRENT_NOISE_STD
+
+    @property
+    def T_s(self) -> float:
+        """Speed-loop period T_s = n_c T_c (s)."""
+        return self.n_c * self.T_c

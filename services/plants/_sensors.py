@@ -1,0 +1,108 @@
+"""The drive's sensors: incremental encoder, FOAW speed estimator, phase-current sensors."""
+
+from __future__ import annotations
+
+import math
+
+TWO_PI = 2.0 * math.pi
+
+
+class Encoder:
+    """Incremental encoder: the mechanical angle floor-quantised to counts_per_rev counts per revolution.
+
+    Parameters
+    ----------
+    counts_per_rev: counts per mechanical revolution (20000 in paper A, Section V).
+    p: pole pairs, to report the electrical angle θ_e = p θ_m.
+    """
+
+    def __init__(self, counts_per_rev: int, p: int) -> None:
+        self.counts_per_rev = counts_per_rev
+        self.p = p
+        self.quantum = TWO_PI / counts_per_rev
+        self._per_rad = counts_per_rev / TWO_PI
+
+    def count(self, theta_m: float) -> int:
+        """Accumulated count (unbounded, signed) at the true mechanical angle θ_m (rad)."""
+        return math.floor(theta_m * self._per_rad)
+
+    def theta_m(self, count: int) -> float:
+        """Mechanical angle (rad) of a count."""
+        return count * self.quantum
+
+    def theta_e(self, count: int) -> float:
+        """Electrical angle θ_e = p θ_m (rad) of a count, wrapped to [0, 2π)."""
+        return (self.p * count % self.counts_per_rev) * self.quantum
+
+
+class FOAW:
+    """First-order adaptive windowing velocity estimator (end-fit FOAW, Janabi-Sharifi et al. 2000).
+
+    At each sample k the window n grows from 1 while the straight line through the newest position
+    y_k and the oldest one y_{k−n} stays within ±d of every sample in between:
+
+        |y_{k−j} − (y_k − b_n j T)| ≤ d   for j = 1 … n−1,   b_n = (y_k − y_{k−n}) / (n T).
+
+    The estimate is the slope b_n of the longest such window (n ≤ n_max). Slow, steady motion gets a
+    long window and so a fine resolution (quantum / (n T)); fast changes shrink the window and keep
+    the delay short, which a fixed-window difference cannot do.
+
+    Parameters
+    ----------
+    T: sample period (s).
+    n_max: longest window (samples).
+    d: noise bound on the positions (their units, rad here).
+    """
+
+    def __init__(self, T: float, n_max: int, d: float) -> None:
+        if n_max < 1:
+            raise ValueError(f"the FOAW window must hold at least one step, got n_max = {n_max}")
+        self.T = T
+        self.n_max = n_max
+        self.d = d
+        self._y: list[float] = []
+        self._n = 1
+
+    def reset(self, y0: float) -> None:
+        """Start from rest at position y0: the history is y0 over the whole window."""
+        self._y = [y0] * (self.n_max + 1)
+        self._n = 1
+
+    @property
+    def window(self) -> int:
+        """Window length n chosen at the last update (samples)."""
+        return self._n
+
+    def update(self, y: float) -> float:
+        """Take the newest position y and return the velocity estimate (units of y per second)."""
+        hist = self._y
+        hist.pop()
+        hist.insert(0, y)
+        d = self.d
+        n_ok = 1
+        for n in range(2, self.n_max + 1):
+            step = (y - hist[n]) / n
+            if any(abs(hist[j] - (y - step * j)) > d for j in range(1, n)):
+                break
+            n_ok = n
+        self._n = n_ok
+        return (y - hist[n_ok]) / (n_ok * self.T)
+
+
+class CurrentSensors:
+    """Two phase-current sensors (a and b) with offset and gain error; phase c is inferred.
+
+    Measured i_x = (1 + gain_x) i_x + offset_x + noise, x ∈ {a, b}; i_c = −i_a − i_b, as a drive with
+    two sensors computes it. The current loop then regulates the measured currents, so the true ones
+    carry a DC part (offsets) or an imbalance (gains).
+    """
+
+    def __init__(self, offset_a: float, offset_b: float, gain_a: float, gain_b: float) -> None:
+        self.offset_a = offset_a
+        self.offset_b = offset_b
+        self.g_a = 1.0 + gain_a
+        self.g_b = 1.0 + gain_b
+
+    def measure(self, i_a: float, i_b: float, n_a: float, n_b: float) -> tuple[float, float]:
+        """Measured (i_a, i_b) (A) from the true ones and the noise samples n_a, n_b (A)."""
+        return self.g_a * i_a + self.offset_a + n_a, self.g_b * i_b + self.offset_b + n_b
