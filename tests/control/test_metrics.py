@@ -77,7 +77,7 @@ def test_thd_harmonics_above_nyquist_are_not_counted():
 
 @settings(max_examples=60, deadline=None)
 @given(
-    f_e=st.floats(20.0, 260.0),
+    f_e=st.floats(20.0, 240.0),  # the 40th harmonic below the 10 kHz Nyquist
     amplitudes=st.lists(st.floats(0.0, 0.3), min_size=39, max_size=39),
     phases=st.lists(st.floats(0.0, 2 * np.pi), min_size=40, max_size=40),
 )
