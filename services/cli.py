@@ -7,16 +7,24 @@ import importlib
 import sys
 
 #: Modules that add subcommands; each defines ``register(subparsers) -> None`` and sets ``func`` on its parsers.
+#: A module that runs a service also defines ``register_serve(serve_subparsers)``, which adds its parser
+#: under the one shared ``empc serve`` command (``empc serve synthesis``, ``empc serve logger`` ...).
 COMMAND_MODULES = (
     "services.explicit.commands",
+    "services.synthesis.commands",
 )
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="empc", description="Explicit MPC for power-electronic drives")
     subparsers = parser.add_subparsers(dest="command", required=True)
+    serve = subparsers.add_parser("serve", help="run one of the services")
+    serve_subparsers = serve.add_subparsers(dest="service", required=True)
     for module_name in COMMAND_MODULES:
-        importlib.import_module(module_name).register(subparsers)
+        module = importlib.import_module(module_name)
+        module.register(subparsers)
+        if hasattr(module, "register_serve"):
+            module.register_serve(serve_subparsers)
     return parser
 
 
