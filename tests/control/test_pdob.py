@@ -1,0 +1,132 @@
+"""PDOB: the bounds (22'), convergence to a known load and known harmonics, the discrete Lyapunov decrease."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from services.control.params import PAPER_A, RPM_PER_RAD_S
+from services.control.pdob import PDOB, compensation_bounds, regressor
+from services.control.pi import PISpeedController
+
+from .speed_plant import SpeedPlant
+
+#: electrical order -> (k^s, k^c) (Nm): ripple of the order of Table 5's TRF (tens of % of 0.0955 Nm)
+RIPPLE = {2: (0.012, -0.006), 6: (0.004, 0.007), 12: (-0.002, 0.003)}
+LOAD = 0.08
+
+
+def _true_rho() -> np.ndarray:
+    """ρ = [−T_L, k_2^s, k_2^c, k_6^s, k_6^c, k_12^s, k_12^c] in Nm, as (9)."""
+    rho = [-LOAD]
+    for n in PAPER_A.harmonics:
+        rho += list(RIPPLE[n])
+    return np.array(rho)
+
+
+def _observe_closed_loop(plant: SpeedPlant, rpm: float, n: int, gain_choice=None):
+    """Drive the plant with the PI at rpm and run the PDOB beside it, u_c by (19').
+
+    gain_choice(k) picks K_x ∈ [κ1, κ2] at period k (midpoint when None). Yields the observer's
+    estimate and the plant after every observe().
+    """
+    pi, pdob = PISpeedController(), PDOB()
+    sample = plant.sample()
+    for k in range(n):
+        estimate = pdob.observe(sample.omega_m, sample.theta_e)
+        yield k, estimate, pdob
+        u = pi.update(sample, rpm / RPM_PER_RAD_S)
+        K_x = 0.5 * (PAPER_A.kappa1 + PAPER_A.kappa2) if gain_choice is None else gain_choice(k)
+        pdob.apply(u, K_x * estimate.e_x / PAPER_A.b)
+        sample = plant.step(u)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    e_x=st.floats(-50, 50),
+    kappa1=st.floats(0.1, 20),
+    spread=st.floats(0.0, 40),
+    fraction=st.floats(0.0, 1.0),
+)
+def test_bounds_are_ordered_and_span_the_lyapunov_gains(e_x, kappa1, spread, fraction):
+    kappa2 = kappa1 + spread
+    u_c1, u_c2 = compensation_bounds(e_x, PAPER_A.b, kappa1, kappa2)
+    assert u_c1 <= u_c2
+    u_c = u_c1 + fraction * (u_c2 - u_c1)
+    # every u_c in the bounds is (19') for some K_x in [κ1, κ2], so b e_x u_c = K_x e_x² ≥ κ1 e_x²
+    assert PAPER_A.b * e_x * u_c >= kappa1 * e_x**2 * (1 - 1e-12) - 1e-300
+    assert PAPER_A.b * e_x * u_c <= kappa2 * e_x**2 * (1 + 1e-12) + 1e-300
+
+
+def test_bounds_follow_the_sign_of_the_error():
+    b, k1, k2 = PAPER_A.b, PAPER_A.kappa1, PAPER_A.kappa2
+    assert compensation_bounds(2.0, b, k1, k2) == pytest.approx((k1 * 2 / b, k2 * 2 / b))
+    assert compensation_bounds(-2.0, b, k1, k2) == pytest.approx((-k2 * 2 / b, -k1 * 2 / b))
+    assert compensation_bounds(0.0, b, k1, k2) == (0.0, 0.0)
+
+
+def test_regressor_layout():
+    phi = regressor(0.3, (2, 6))
+    assert phi == pytest.approx([1, np.sin(0.6), np.cos(0.6), np.sin(1.8), np.cos(1.8)])
+
+
+def test_converges_to_load_and_harmonics_on_the_euler_model():
+    plant = SpeedPlant(load=LOAD, ripple=RIPPLE, euler=True)
+    for k, estimate, _ in _observe_closed_loop(plant, rpm=600, n=6000):
+        if k == 5999:
+            assert estimate.rho_hat == pytest.approx(_true_rho(), abs=1e-8)
+            assert estimate.e_x == pytest.approx(0.0, abs=1e-9)
+
+
+def test_d_x_is_the_one_step_model_error_under_a_constant_load():
+    # φ constant in its load entry: (33) holds exactly, d_x(k) = ε(k) − T_s d(k−1) = T_s φᵀ(ρ̂ − ρ)
+    plant = SpeedPlant(load=LOAD, euler=True)
+    d_load = -LOAD / PAPER_A.J
+    for k, estimate, _ in _observe_closed_loop(plant, rpm=600, n=3000):
+        if k > 0:
+            assert estimate.d_x == pytest.approx(estimate.epsilon - PAPER_A.T_s * d_load, abs=1e-10)
+    assert estimate.d_x == pytest.approx(0.0, abs=1e-9)
+
+
+def test_converges_on_the_continuous_plant_to_the_period_averaged_disturbance():
+    # At 100 rpm the 12th harmonic moves by 0.31 rad per period: forward Euler sees the disturbance
+    # averaged over a period, so amplitudes within 1 %, phases within half a period's rotation.
+    rpm = 100
+    plant = SpeedPlant(load=LOAD, ripple=RIPPLE)
+    *_, (_, estimate, _) = _observe_closed_loop(plant, rpm=rpm, n=8000)
+    rho, rho_hat = _true_rho(), estimate.rho_hat
+    assert rho_hat[0] == pytest.approx(rho[0], rel=1e-3)
+    omega_e = rpm / RPM_PER_RAD_S * PAPER_A.p
+    for j, n in enumerate(PAPER_A.harmonics):
+        true = complex(*rho[1 + 2 * j: 3 + 2 * j])
+        est = complex(*rho_hat[1 + 2 * j: 3 + 2 * j])
+        assert abs(est) == pytest.approx(abs(true), rel=1e-2)
+        shift = abs(np.angle(est / true))
+        assert shift <= 0.5 * n * omega_e * PAPER_A.T_s * 1.05 + 1e-3
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_lyapunov_function_decreases_every_period_for_any_gain_in_the_bounds(seed):
+    rng = np.random.default_rng(seed)
+    plant = SpeedPlant(load=LOAD, ripple=RIPPLE, euler=True)
+    rho_J = _true_rho() / PAPER_A.J
+    previous = np.inf
+    gains = rng.uniform(PAPER_A.kappa1, PAPER_A.kappa2, size=3000)
+    for _, estimate, pdob in _observe_closed_loop(plant, rpm=900, n=3000, gain_choice=gains.__getitem__):
+        e_rho = rho_J - pdob.rho_hat / PAPER_A.J
+        V = 0.5 * e_rho @ e_rho + 0.5 * estimate.e_x**2
+        assert V <= previous * (1 + 1e-12) + 1e-18
+        previous = V
+    assert previous < 1e-6 * (0.5 * rho_J @ rho_J)
+
+
+def test_observe_and_apply_must_alternate():
+    pdob = PDOB()
+    with pytest.raises(RuntimeError, match="preceding observe"):
+        pdob.apply(0.0, 0.0)
+    pdob.observe(0.0, 0.0)
+    with pytest.raises(RuntimeError, match="must follow"):
+        pdob.observe(0.0, 0.0)
