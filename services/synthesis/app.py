@@ -41,27 +41,34 @@ class BodyLimit:
             await self._reject(send)
             return
         seen = 0
-        started = False
+        exceeded = False
+        replied = False
 
         async def limited_receive() -> Message:
-            nonlocal seen
+            nonlocal seen, exceeded
             message = await receive()
             if message["type"] == "http.request":
                 seen += len(message.get("body", b""))
                 if seen > self.limit:
+                    exceeded = True
                     raise _TooLarge
             return message
 
-        async def tracking_send(message: Message) -> None:
-            nonlocal started
-            if message["type"] == "http.response.start":
-                started = True
+        async def guarded_send(message: Message) -> None:
+            # FastAPI turns an error while reading the body into its own 400; answer 413 instead.
+            nonlocal replied
+            if exceeded:
+                if not replied:
+                    replied = True
+                    await self._reject(send)
+                return
+            replied = replied or message["type"] == "http.response.start"
             await send(message)
 
         try:
-            await self.app(scope, limited_receive, tracking_send)
+            await self.app(scope, limited_receive, guarded_send)
         except _TooLarge:
-            if not started:
+            if not replied:
                 await self._reject(send)
 
     async def _reject(self, send: Send) -> None:

@@ -60,7 +60,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def register_serve(serve_subparsers: argparse._SubParsersAction) -> None:
-    parser = serve_subparsers.add_parser("synthesis", help="the synthesis HTTP service")
+    add_serve_arguments(serve_subparsers.add_parser("synthesis", help="the synthesis HTTP service"))
+
+
+def add_serve_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``empc serve synthesis`` (also ``python -m services.synthesis``)."""
     parser.add_argument("--host", default=DEFAULT_HOST)
     parser.add_argument("--port", type=int, default=DEFAULT_PORT)
     parser.add_argument(
