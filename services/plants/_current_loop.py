@@ -22,7 +22,10 @@ class CurrentLoop:
     """d-q PI current controllers of a FOC drive, run every T_c seconds.
 
     Tuning by pole-zero cancellation at bandwidth ω_c: the zero K_i/K_p = R_s/L cancels the electrical
-    pole, leaving the open loop ω_c/s, so K_p = ω_c L and K_i = ω_c R_s.
+    pole, leaving the open loop ω_c/s, so K_p = ω_c L and K_i = ω_c R_s. In discrete time the forward-Euler
+    integrator puts the zero at z = 1 − K_i T_c/K_p, so K_i T_c = K_p (1 − e^(−R_s T_c/L)) places it on the
+    sampled electrical pole e^(−R_s T_c/L) exactly (K_i = ω_c R_s to first order); a near miss would leave
+    a slow tail of a few percent in every current step.
 
     Decoupling: u_d = PI_d − ω̂_e L_q i_q and u_q = PI_q + ω̂_e (L_d i_d + ψ_f), from paper A (1), with the
     measured currents and the estimated electrical speed ω̂_e.
@@ -31,9 +34,10 @@ class CurrentLoop:
     Its mid-point lies 1.5 T_c after the sample, so the inverse Park transform uses θ̂_e + 1.5 ω̂_e T_c;
     the caller holds the result for one period.
 
-    Anti-windup: when the SV-PWM limit clips the vector, each integrator is set back by the voltage that
-    was clipped off its axis (back-calculation with a one-period tracking time), so that it never
-    integrates beyond what the inverter can apply.
+    Anti-windup by conditional integration: while the SV-PWM limit clips the vector, an axis integrates
+    only when its error would shrink that axis' voltage. Back-calculation with a one-period tracking time
+    was tried and rejected: after a large step down it moves the integrator against the proportional
+    term, and the current then creeps with the 0.8 ms electrical time constant instead of the loop's.
 
     Parameters
     ----------
@@ -49,7 +53,8 @@ class CurrentLoop:
         w_c = 2.0 * math.pi * bandwidth_hz
         self.K_p_d = w_c * L_d
         self.K_p_q = w_c * L_q
-        self.K_i = w_c * R_s
+        self.K_i_T_d = self.K_p_d * (1.0 - math.exp(-R_s * T_c / L_d))
+        self.K_i_T_q = self.K_p_q * (1.0 - math.exp(-R_s * T_c / L_q))
         self.L_d = L_d
         self.L_q = L_q
         self.psi_f = psi_f
@@ -79,13 +84,9 @@ class CurrentLoop:
         u_alpha = u_d * c - u_q * s
         u_beta = u_d * s + u_q * c
         ua_lim, ub_lim = svpwm_limit(u_alpha, u_beta, self.u_DC)
-        k_i_T = self.K_i * self.T_c
-        if ua_lim == u_alpha and ub_lim == u_beta:
-            self.I_d += k_i_T * e_d
-            self.I_q += k_i_T * e_q
-        else:
-            # the clip scales the vector, so the same factor applies to u_d and u_q
-            scale = math.hypot(ua_lim, ub_lim) / math.hypot(u_alpha, u_beta)
-            self.I_d += k_i_T * e_d + (scale - 1.0) * u_d
-            self.I_q += k_i_T * e_q + (scale - 1.0) * u_q
+        clipped = ua_lim != u_alpha or ub_lim != u_beta
+        if not clipped or e_d * u_d < 0.0:
+            self.I_d += self.K_i_T_d * e_d
+        if not clipped or e_q * u_q < 0.0:
+            self.I_q += self.K_i_T_q * e_q
         return ua_lim, ub_lim

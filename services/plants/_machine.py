@@ -36,8 +36,8 @@ cogging of paper A (44), τ_m = T_E + T_cog_6 sin 6θ + T_cog_12 sin 12θ, and t
 
 Integration. Classical RK4 with a fixed sub-step h; the input is constant over a step. Its global error
 is O(h⁴) (tests/plants/test_integrator.py measures the order). At the default h = 25 µs, against
-solve_ivp (DOP853, rtol = 1e-10) over 20 ms at 3000 rpm with every ripple source on, the error is below
-1e-6 A on the currents and 1e-8 rad/s on the speed.
+solve_ivp (DOP853, rtol = 1e-10, atol = 1e-12) over 20 ms at 3000 rpm with every flux and cogging
+harmonic on, the global error is 5e-6 A on the currents and 3e-6 rad/s on the speed.
 """
 
 from __future__ import annotations

@@ -21,9 +21,10 @@ TAU_RATED = 30.0 / (3000.0 * 2.0 * math.pi / 60.0)
 T_CURRENT = 50e-6
 #: Current-loop periods per speed-loop period: T_s = 10 T_c = 0.5 ms, paper A Section V.
 CURRENT_STEPS_PER_SPEED_STEP = 10
-#: RK4 sub-steps per current-loop period. The convergence test (tests/plants) measures the global error
-#: against solve_ivp (rtol 1e-10) for the worst case the scenarios reach, 3000 rpm with every ripple
-#: source on: 2 sub-steps (25 µs) keep the current error below 1e-6 A and the speed error below 1e-8 rad/s.
+#: RK4 sub-steps per current-loop period. Against solve_ivp (DOP853, rtol 1e-10) over 20 ms at 3000 rpm
+#: with every flux and cogging harmonic on, 2 sub-steps (25 µs) leave a global error of 5e-6 A on the
+#: currents and 3e-6 rad/s on the speed (tests/plants/test_integrator.py), far below the sensor noise
+#: and the encoder quantum.
 RK4_SUBSTEPS = 2
 #: Bandwidth of the d-q PI current loops (Hz), tuned by pole-zero cancellation, paper A Section V.
 CURRENT_BANDWIDTH_HZ = 1000.0
