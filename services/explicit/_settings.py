@@ -45,3 +45,13 @@ class SolverSettings:
     max_regions: int = 100_000
     time_limit: float = 600.0
     progress_every: int = 25
+
+
+#: Distance (scaled units) within which a region vertex counts as lying on a split hyperplane of the
+#: search tree; a region with vertices beyond it on both sides is settled by LP.
+TREE_VERTEX_TOL = 1e-9
+#: Facet hyperplanes (unit normals, scaled units) whose coefficients agree to this are one split candidate.
+TREE_PLANE_TOL = 1e-9
+#: Slack of the feasible-set test in C exported in single precision (scaled units): float rounding of θ
+#: and of the row data is ~1e-7 relative, so MEMBERSHIP_TOL would reject points on the boundary.
+C_FLOAT_MEMBERSHIP_TOL = 1e-5

@@ -1,0 +1,485 @@
+"""Binary search tree for point location in a polyhedral partition (Tøndel, Johansen & Bemporad 2003).
+
+Every internal node holds a hyperplane; a point goes left when  normalᵀθ ≤ offset  and right otherwise.
+Every leaf holds one applied law  u = K_j θ + k_j.  The hyperplanes are facet hyperplanes of the
+regions, chosen at each node so that the distinct laws split as evenly as possible, which keeps the
+depth near log2(number of laws) rather than log2(number of regions).
+
+The tree only locates: a θ outside the feasible set still reaches a leaf. :func:`point_evaluator` adds
+the feasible-set test and the affine laws for the single-point fast path behind ``law(theta)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial import HalfspaceIntersection
+
+from ._settings import RADIUS_TOL, TREE_PLANE_TOL, TREE_VERTEX_TOL
+from .polytope import chebyshev, normalise
+
+#: Entries of the (vertices × candidate hyperplanes) matrix scored at once; bounds the builder's memory.
+_SCORE_CHUNK = 4_000_000
+
+
+def _leaf(law: int) -> int:
+    return -(law + 1)
+
+
+@dataclass(eq=False)
+class SearchTree:
+    """A binary search tree over θ stored as flat arrays (see the module docstring).
+
+    Attributes
+    ----------
+    normal, offset:
+        Node i sends θ left when ``normal[i] @ θ <= offset[i]``; shape (n_nodes, nθ) and (n_nodes,).
+    left, right:
+        Children of node i: an index ≥ 0 is a node, a negative value −(j+1) is a leaf holding law j.
+    root:
+        The first node to visit, 0, or a leaf code when the whole partition has one law.
+    depth:
+        Hyperplanes tested on the longest path from the root to a leaf.
+    """
+
+    normal: np.ndarray
+    offset: np.ndarray
+    left: np.ndarray
+    right: np.ndarray
+    root: int
+    depth: int
+    _nodes: tuple = field(init=False, repr=False)
+    _locate: Callable[[Sequence[float]], int] = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self.normal = np.ascontiguousarray(self.normal, dtype=float).reshape(-1, self.normal.shape[-1])
+        self.offset = np.ascontiguousarray(self.offset, dtype=float).reshape(-1)
+        self.left = np.ascontiguousarray(self.left, dtype=np.int64).reshape(-1)
+        self.right = np.ascontiguousarray(self.right, dtype=np.int64).reshape(-1)
+        self.root = int(self.root)
+        self.depth = int(self.depth)
+        n = self.normal.shape[0]
+        if not (self.offset.shape == self.left.shape == self.right.shape == (n,)):
+            raise ValueError("normal, offset, left and right must describe the same number of nodes")
+        children = np.concatenate([self.left, self.right, [self.root]])
+        if np.any(children >= n):
+            raise ValueError("a child index points past the last node")
+        # One tuple per node, (a_1, …, a_nθ, offset, left, right), so that the single-point descent
+        # touches only Python floats and ints: indexing numpy arrays element-wise costs ~100 ns each.
+        self._nodes = tuple(
+            (*row, c, lo, hi)
+            for row, c, lo, hi in zip(
+                self.normal.tolist(), self.offset.tolist(), self.left.tolist(), self.right.tolist(),
+                strict=True,
+            )
+        )
+        self._locate = _compile_locate(self.ntheta, self._nodes, self.root)
+
+    @property
+    def ntheta(self) -> int:
+        return int(self.normal.shape[1])
+
+    @property
+    def n_nodes(self) -> int:
+        """Internal nodes (hyperplane tests)."""
+        return int(self.normal.shape[0])
+
+    @property
+    def n_leaves(self) -> int:
+        return int(np.count_nonzero(self.left < 0) + np.count_nonzero(self.right < 0) + (self.root < 0))
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes of the node arrays as stored here (float64 hyperplanes, int64 children)."""
+        return int(self.normal.nbytes + self.offset.nbytes + self.left.nbytes + self.right.nbytes)
+
+    def locate(self, theta: Sequence[float] | np.ndarray) -> int:
+        """Index of the law whose leaf contains θ (θ is assumed to lie in the partition)."""
+        if isinstance(theta, np.ndarray):
+            theta = theta.tolist()
+        return self._locate(theta)
+
+    def locate_batch(self, thetas: np.ndarray) -> np.ndarray:
+        """Law index of every row of ``thetas`` (k, nθ), descending all points one level at a time."""
+        thetas = np.asarray(thetas, dtype=float)
+        if thetas.ndim != 2 or thetas.shape[1] != self.ntheta:
+            raise ValueError(f"thetas must have shape (k, {self.ntheta}), got {thetas.shape}")
+        node = np.full(thetas.shape[0], self.root, dtype=np.int64)
+        if self.root < 0:
+            return -node - 1
+        rows = np.arange(thetas.shape[0])
+        for _ in range(self.depth):
+            here = node[rows]
+            go_left = np.einsum("ij,ij->i", self.normal[here], thetas[rows]) <= self.offset[here]
+            node[rows] = np.where(go_left, self.left[here], self.right[here])
+            rows = rows[node[rows] >= 0]
+            if rows.size == 0:
+                break
+        return -node - 1
+
+    def to_dict(self) -> dict:
+        """Plain lists and ints, for a JSON law file; :meth:`from_dict` inverts it exactly."""
+        return {
+            "ntheta": self.ntheta,
+            "root": self.root,
+            "depth": self.depth,
+            "normal": self.normal.tolist(),
+            "offset": self.offset.tolist(),
+            "left": self.left.tolist(),
+            "right": self.right.tolist(),
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict) -> SearchTree:
+        ntheta = int(data["ntheta"])
+        return cls(
+            normal=np.array(data["normal"], dtype=float).reshape(-1, ntheta),
+            offset=np.array(data["offset"], dtype=float),
+            left=np.array(data["left"], dtype=np.int64),
+            right=np.array(data["right"], dtype=np.int64),
+            root=int(data["root"]),
+            depth=int(data["depth"]),
+        )
+
+
+def _unrolled(ntheta: int) -> tuple[str, str, str]:
+    """Source fragments for the generated single-point functions: the unpacked θ (``t0, t1, …``), the
+    unpacked coefficients (``a0, a1, …``) and their dot product written out."""
+    coords = [f"t{i}" for i in range(ntheta)]
+    names = [f"a{i}" for i in range(ntheta)]
+    dot = " + ".join(f"{a} * {t}" for a, t in zip(names, coords, strict=True))
+    return ", ".join(coords), ", ".join(names), dot
+
+
+def _descent(ntheta: int, root: int) -> str:
+    """Source of the descent from ``root`` to a leaf over the tuple ``nodes``; ends with ``node`` < 0."""
+    _, names, dot = _unrolled(ntheta)
+    return (
+        f"    node = {root}\n"
+        "    while node >= 0:\n"
+        f"        {names}, c, lo, hi = nodes[node]\n"
+        f"        node = lo if {dot} <= c else hi\n"
+    )
+
+
+def _generated(source: str, namespace: dict) -> Callable:
+    """Compile the source of one function ``f`` over the given globals and return it.
+
+    The single-point path is what a controller runs once per sampling period; a generic loop
+    (``sum(map(mul, a, θ))`` per node) costs about three times as much at nθ = 6 as the unrolled
+    expression over local variables.
+    """
+    exec(compile(source, "<explicit law>", "exec"), namespace)
+    return namespace["f"]
+
+
+def _compile_locate(ntheta: int, nodes: tuple, root: int) -> Callable[[Sequence[float]], int]:
+    coords, _, _ = _unrolled(ntheta)
+    source = f"def f(theta):\n    {coords}, = theta\n" + _descent(ntheta, root) + "    return -node - 1\n"
+    return _generated(source, {"nodes": nodes})
+
+
+# ----------------------------------------------------------------------------------------------------
+# Construction
+# ----------------------------------------------------------------------------------------------------
+
+
+@dataclass
+class _Piece:
+    """The part of one region inside the current node's cell, in scaled coordinates."""
+
+    region: int
+    law: int
+    A: np.ndarray
+    b: np.ndarray
+    vertices: np.ndarray
+    planes: np.ndarray
+
+
+def _polytope_vertices(A: np.ndarray, b: np.ndarray, centre: np.ndarray) -> np.ndarray:
+    """Vertices of the bounded polytope {A s ≤ b} around the interior point ``centre``."""
+    if A.shape[1] == 1:
+        # Qhull needs two dimensions; an interval's end points are its tightest rows.
+        a = A[:, 0]
+        return np.array([[np.max(b[a < 0] / a[a < 0])], [np.min(b[a > 0] / a[a > 0])]])
+    return HalfspaceIntersection(np.hstack([A, -b[:, None]]), centre).intersections
+
+
+def _clip(piece: _Piece, a: np.ndarray, c: float) -> _Piece | None:
+    """piece ∩ {aᵀs ≤ c}, or None when that part has no interior (Chebyshev radius ≤ RADIUS_TOL)."""
+    A = np.vstack([piece.A, a])
+    b = np.append(piece.b, c)
+    centre, radius = chebyshev(A, b)
+    if centre is None or radius <= RADIUS_TOL:
+        return None
+    return _Piece(piece.region, piece.law, A, b, _polytope_vertices(A, b, centre), piece.planes)
+
+
+def _canonical_planes(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Distinct hyperplanes among unit rows (A, b), identifying aᵀs = c with −aᵀs = −c.
+
+    Returns the planes' normals and offsets and, for every input row, the index of its plane.
+    """
+    ntheta = A.shape[1]
+    # The sign is fixed by the first coefficient of magnitude ≥ 1/(2√nθ); a unit normal always has one,
+    # and the threshold keeps near-zero coefficients, whose sign is noise, from deciding.
+    pivot = np.argmax(np.abs(A) >= 0.5 / np.sqrt(ntheta), axis=1)
+    sign = np.sign(A[np.arange(A.shape[0]), pivot])
+    stacked = np.hstack([A, b[:, None]]) * sign[:, None]
+    keys = np.round(stacked / TREE_PLANE_TOL)
+    _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+    planes = stacked[first]
+    return planes[:, :ntheta], planes[:, ntheta], inverse.reshape(-1)
+
+
+@dataclass(frozen=True)
+class _Split:
+    plane: int
+    left: list[_Piece]
+    right: list[_Piece]
+
+
+def _score(pieces: list[_Piece], candidates: np.ndarray, normals: np.ndarray, offsets: np.ndarray) -> int:
+    """The candidate plane that minimises the larger number of distinct laws on a side, then the
+    larger number of pieces on a side, then the straddling pieces; −1 when no candidate has pieces on
+    both sides."""
+    vertices = np.vstack([p.vertices for p in pieces])
+    counts = np.array([p.vertices.shape[0] for p in pieces])
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    laws = np.array([p.law for p in pieces])
+    law_starts = np.flatnonzero(np.concatenate([[True], laws[1:] != laws[:-1]]))
+    best_key: tuple[int, int, int, int] | None = None
+    best = -1
+    chunk = max(1, _SCORE_CHUNK // vertices.shape[0])
+    for lo in range(0, candidates.size, chunk):
+        cand = candidates[lo:lo + chunk]
+        slack = vertices @ normals[cand].T - offsets[cand]
+        high = np.maximum.reduceat(slack, starts, axis=0)
+        low = np.minimum.reduceat(slack, starts, axis=0)
+        right = high > TREE_VERTEX_TOL
+        left = (low < -TREE_VERTEX_TOL) | ~right
+        valid = left.any(axis=0) & right.any(axis=0)
+        if not valid.any():
+            continue
+        laws_left = np.logical_or.reduceat(left, law_starts, axis=0).sum(axis=0)
+        laws_right = np.logical_or.reduceat(right, law_starts, axis=0).sum(axis=0)
+        worst = np.where(valid, np.maximum(laws_left, laws_right), np.iinfo(np.int64).max)
+        # When many regions share few laws, the law counts tie over many planes; balancing the
+        # pieces then keeps the depth logarithmic in the regions instead of peeling one at a time.
+        worst_pieces = np.maximum(left.sum(axis=0), right.sum(axis=0))
+        straddling = (left & right).sum(axis=0)
+        i = int(np.lexsort((np.arange(cand.size), straddling, worst_pieces, worst))[0])
+        key = (int(worst[i]), int(worst_pieces[i]), int(straddling[i]), int(cand[i]))
+        if valid[i] and (best_key is None or key < best_key):
+            best_key, best = key, int(cand[i])
+    return best
+
+
+def _split(pieces: list[_Piece], plane: int, normals: np.ndarray, offsets: np.ndarray) -> _Split:
+    a, c = normals[plane], offsets[plane]
+    left: list[_Piece] = []
+    right: list[_Piece] = []
+    for piece in pieces:
+        slack = piece.vertices @ a - c
+        if slack.max() <= TREE_VERTEX_TOL:
+            left.append(piece)
+        elif slack.min() >= -TREE_VERTEX_TOL:
+            right.append(piece)
+        else:
+            # Vertices on both sides: the LP decides whether each part is more than a sliver.
+            for side, part in ((left, _clip(piece, a, c)), (right, _clip(piece, -a, -c))):
+                if part is not None:
+                    side.append(part)
+    return _Split(plane, left, right)
+
+
+def _scaling(vertices: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Centre and half-widths of the bounding box of all regions: θ = centre + half · s, s ∈ [-1, 1]^nθ."""
+    stacked = np.vstack(vertices)
+    lo, hi = stacked.min(axis=0), stacked.max(axis=0)
+    half = 0.5 * (hi - lo)
+    return 0.5 * (hi + lo), np.where(half > 0, half, 1.0)
+
+
+def _region_interior_point(A: np.ndarray, b: np.ndarray, index: int) -> np.ndarray:
+    An, bn, consistent = normalise(A, b)
+    centre, radius = chebyshev(An, bn)
+    if not consistent or centre is None or radius <= 0:
+        raise ValueError(f"region {index} has an empty interior")
+    return centre
+
+
+def build_tree(
+    region_A: Sequence[np.ndarray],
+    region_b: Sequence[np.ndarray],
+    law_of_region: np.ndarray,
+    n_laws: int,
+    *,
+    progress: Callable[[int, int], None] | None = None,
+) -> SearchTree:
+    """Search tree locating the law of θ over a partition into bounded regions {θ : A_r θ ≤ b_r}.
+
+    Parameters
+    ----------
+    region_A, region_b:
+        Inequalities of each full-dimensional region, θ in original units, rows of any norm.
+        The regions must not overlap in their interiors.
+    law_of_region:
+        Index in [0, n_laws) of the applied law of each region.
+    n_laws:
+        Number of distinct laws.
+    progress:
+        Called as ``progress(nodes_done, nodes_open)`` after every node (internal or leaf).
+
+    Raises
+    ------
+    ValueError
+        When the inputs are inconsistent, a region is empty, or regions of different laws overlap so
+        that no facet hyperplane separates them.
+    """
+    law_of_region = np.asarray(law_of_region, dtype=np.int64).reshape(-1)
+    n_regions = len(region_A)
+    if n_regions == 0 or len(region_b) != n_regions or law_of_region.size != n_regions:
+        raise ValueError("region_A, region_b and law_of_region must have the same, non-zero length")
+    if law_of_region.min() < 0 or law_of_region.max() >= n_laws:
+        raise ValueError(f"law_of_region must lie in [0, {n_laws})")
+    As = [np.atleast_2d(np.asarray(A, dtype=float)) for A in region_A]
+    bs = [np.asarray(b, dtype=float).reshape(-1) for b in region_b]
+    ntheta = As[0].shape[1]
+    interior = [_region_interior_point(A, b, r) for r, (A, b) in enumerate(zip(As, bs, strict=True))]
+    centre, half = _scaling(
+        [_polytope_vertices(A, b, x) for A, b, x in zip(As, bs, interior, strict=True)]
+    )
+
+    # Vertices again in the scaled coordinates, where Qhull sees a well-conditioned polytope whatever
+    # the units of θ.
+    scaled = [normalise(A * half, b - A @ centre)[:2] for A, b in zip(As, bs, strict=True)]
+    row_counts = [A.shape[0] for A, _ in scaled]
+    normals, offsets, plane_of_row = _canonical_planes(
+        np.vstack([A for A, _ in scaled]), np.concatenate([b for _, b in scaled])
+    )
+    bounds = np.concatenate([[0], np.cumsum(row_counts)])
+    pieces = []
+    for r, (A, b) in enumerate(scaled):
+        vertices = _polytope_vertices(A, b, (interior[r] - centre) / half)
+        # A facet holds at least nθ vertices; redundant rows (touching at most a lower face) are
+        # dropped from the candidates, which the solver's irredundant regions never have anyway.
+        on_row = np.abs(vertices @ A.T - b) <= RADIUS_TOL
+        facet = np.count_nonzero(on_row, axis=0) >= ntheta
+        planes = np.unique(plane_of_row[bounds[r]:bounds[r + 1]][facet])
+        pieces.append(_Piece(r, int(law_of_region[r]), A, b, vertices, planes))
+
+    node_normal: list[np.ndarray] = []
+    node_offset: list[float] = []
+    children: list[list[int]] = []
+    root = [0]
+    depth = 0
+    done = 0
+    # (pieces, planes used on the path, parent's child slot, depth of this node)
+    stack: list[tuple[list[_Piece], frozenset[int], list[int], int, int]] = [
+        (pieces, frozenset(), root, 0, 0)
+    ]
+    while stack:
+        node_pieces, used, slot, side, level = stack.pop()
+        node_pieces.sort(key=lambda p: p.law)
+        laws = {p.law for p in node_pieces}
+        if len(laws) == 1:
+            slot[side] = _leaf(laws.pop())
+            depth = max(depth, level)
+        else:
+            candidates = np.setdiff1d(np.unique(np.concatenate([p.planes for p in node_pieces])),
+                                      np.fromiter(used, dtype=np.int64))
+            plane = _score(node_pieces, candidates, normals, offsets)
+            if plane < 0:
+                raise ValueError(
+                    "no facet hyperplane separates the regions of laws "
+                    f"{sorted(laws)} in one cell; the regions overlap or are not a partition"
+                )
+            split = _split(node_pieces, plane, normals, offsets)
+            if not split.left or not split.right:
+                # Only slivers crossed the plane: the cell does not really split, so retry without it.
+                stack.append((split.left or split.right, used | {plane}, slot, side, level))
+                continue
+            node = len(node_normal)
+            slot[side] = node
+            # Back to θ units:  aᵀ(θ − centre)/half ≤ c  ⇔  (a/half)ᵀθ ≤ c + (a/half)ᵀcentre.
+            a_theta = normals[plane] / half
+            scale = np.linalg.norm(a_theta)
+            node_normal.append(a_theta / scale)
+            node_offset.append(float((offsets[plane] + a_theta @ centre) / scale))
+            pair = [0, 0]
+            children.append(pair)
+            used_here = used | {plane}
+            stack.append((split.right, used_here, pair, 1, level + 1))
+            stack.append((split.left, used_here, pair, 0, level + 1))
+        done += 1
+        if progress is not None:
+            progress(done, len(stack))
+
+    pairs = np.array(children, dtype=np.int64).reshape(-1, 2)
+    return SearchTree(
+        normal=np.array(node_normal, dtype=float).reshape(-1, ntheta),
+        offset=np.array(node_offset, dtype=float),
+        left=pairs[:, 0],
+        right=pairs[:, 1],
+        root=root[0],
+        depth=depth,
+    )
+
+
+# ----------------------------------------------------------------------------------------------------
+# Evaluation
+# ----------------------------------------------------------------------------------------------------
+
+
+def law_arrays(
+    tree: SearchTree, laws_K: np.ndarray, laws_k: np.ndarray, A_F: np.ndarray, b_F: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The laws and the feasible set as float arrays, checked against the tree's nθ and leaves.
+
+    Raises ValueError unless laws_K is (n_laws, n_out, nθ), laws_k (n_laws, n_out), A_F (m ≥ 1, nθ),
+    b_F (m,), and every leaf of the tree names one of the n_laws laws.
+    """
+    K = np.asarray(laws_K, dtype=float)
+    k = np.asarray(laws_k, dtype=float)
+    A_F = np.atleast_2d(np.asarray(A_F, dtype=float))
+    b_F = np.asarray(b_F, dtype=float).reshape(-1)
+    if K.ndim != 3 or K.shape[2] != tree.ntheta or k.shape != K.shape[:2]:
+        raise ValueError("laws_K must be (n_laws, n_out, nθ) and laws_k (n_laws, n_out)")
+    if A_F.shape != (b_F.size, tree.ntheta) or b_F.size == 0:
+        raise ValueError("A_F must be (m, nθ) with m ≥ 1 rows and b_F of length m")
+    if np.concatenate([tree.left, tree.right, [tree.root]]).min() < -K.shape[0]:
+        raise ValueError(f"the tree refers to a law beyond the {K.shape[0]} given")
+    return K, k, A_F, b_F
+
+
+def point_evaluator(
+    tree: SearchTree, laws_K: np.ndarray, laws_k: np.ndarray, A_F: np.ndarray, bound_F: np.ndarray
+) -> Callable[[Sequence[float]], list[float] | None]:
+    """The single-point law  θ ↦ [u_1, …, u_n_out]  (None when A_F θ ≤ bound_F fails), in pure Python.
+
+    ``bound_F`` is b_F plus whatever slack the caller allows. θ must be a sequence of nθ Python floats
+    (``ndarray.tolist()``); a NaN entry counts as outside. Like the tree descent, the function is
+    generated for nθ so that every dot product is one unrolled expression over local variables: per
+    call it allocates the result list and nothing else.
+    """
+    K, k, A_F, bound_F = law_arrays(tree, laws_K, laws_k, A_F, bound_F)
+    ntheta = tree.ntheta
+    coords, names, dot = _unrolled(ntheta)
+    # Law j as a tuple of output rows (k_i, K_i1, …, K_inθ).
+    laws = tuple(
+        tuple((float(k[j, i]), *K[j, i].tolist()) for i in range(K.shape[1])) for j in range(K.shape[0])
+    )
+    feasible = tuple((*row, c) for row, c in zip(A_F.tolist(), bound_F.tolist(), strict=True))
+    source = (
+        "def f(theta):\n"
+        f"    {coords}, = theta\n"
+        f"    for {names}, c in feasible:\n"
+        f"        if not {dot} <= c:\n"
+        "            return None\n"
+        + _descent(ntheta, tree.root)
+        + f"    return [b + {dot} for b, {names} in laws[-node - 1]]\n"
+    )
+    return _generated(source, {"nodes": tree._nodes, "feasible": feasible, "laws": laws})

@@ -1,0 +1,290 @@
+"""The point-location tree against brute-force region membership on hand-built partitions.
+
+The partition builders here are shared with the C-export and plot tests and with the tree benchmark.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from services.explicit._settings import MEMBERSHIP_TOL
+from services.explicit.tree import SearchTree, build_tree, point_evaluator
+
+N_POINTS = 10_000
+#: Sample points closer than this to a region boundary (unit rows, θ units) are not used: there the
+#: brute-force answer and the tree may legitimately differ by rounding.
+BOUNDARY_MARGIN = 1e-9
+
+
+@dataclass
+class Partition:
+    """A partition of the box [lo, hi] with one affine law per region: u = K_j θ + k_j."""
+
+    region_A: list[np.ndarray]
+    region_b: list[np.ndarray]
+    law_of_region: np.ndarray
+    laws_K: np.ndarray
+    laws_k: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+
+    @property
+    def n_laws(self) -> int:
+        return int(self.laws_K.shape[0])
+
+    @property
+    def A_F(self) -> np.ndarray:
+        """The box as rows of unit norm in the scaled parameter, the solver's convention for F."""
+        eye = np.eye(self.lo.size) / (0.5 * (self.hi - self.lo))
+        return np.vstack([eye, -eye])
+
+    @property
+    def b_F(self) -> np.ndarray:
+        half = 0.5 * (self.hi - self.lo)
+        return np.concatenate([self.hi / half, -self.lo / half])
+
+    def tree(self) -> SearchTree:
+        return build_tree(self.region_A, self.region_b, self.law_of_region, self.n_laws)
+
+    def evaluator(self, tree: SearchTree):
+        return point_evaluator(tree, self.laws_K, self.laws_k, self.A_F, self.b_F + MEMBERSHIP_TOL)
+
+    def reference(self, points: np.ndarray, laws: np.ndarray) -> np.ndarray:
+        """u at each point given the law of its region."""
+        return np.einsum("kij,kj->ki", self.laws_K[laws], points) + self.laws_k[laws]
+
+
+def box_rows(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    eye = np.eye(lo.size)
+    return np.vstack([eye, -eye]), np.concatenate([hi, -lo])
+
+
+def random_laws(
+    rng: np.random.Generator, n_regions: int, n_laws: int | None, n_out: int, ntheta: int
+) -> tuple[np.ndarray, ...]:
+    """A law index per region (each region its own when n_laws is None, else every one of n_laws used
+    at least once, in random order) and random affine laws K (n_laws, n_out, nθ), k (n_laws, n_out)."""
+    if n_laws is None:
+        laws = np.arange(n_regions)
+    else:
+        laws = np.concatenate([np.arange(n_laws), rng.integers(0, n_laws, n_regions - n_laws)])
+        rng.shuffle(laws)
+    n = int(laws.max()) + 1
+    return laws, rng.normal(size=(n, n_out, ntheta)), rng.normal(size=(n, n_out))
+
+
+def saturated_1d() -> Partition:
+    """u = sat(1.5 θ) on θ ∈ [-2, 2]: three regions split at θ = ±2/3."""
+    K = np.array([[[0.0]], [[1.5]], [[0.0]]])
+    k = np.array([[-1.0], [0.0], [1.0]])
+    A = [np.array([[1.0], [-1.0]])] * 3
+    b = [np.array([-2 / 3, 2.0]), np.array([2 / 3, 2 / 3]), np.array([2.0, -2 / 3])]
+    return Partition(A, b, np.arange(3), K, k, np.array([-2.0]), np.array([2.0]))
+
+
+def saturated_2d() -> Partition:
+    """u = sat(K θ) with K = [1, -0.5] on the box [-2, 2] × [-3, 3], rows deliberately not unit-norm."""
+    lo, hi = np.array([-2.0, -3.0]), np.array([2.0, 3.0])
+    gain = np.array([1.0, -0.5])
+    Ab, bb = box_rows(lo, hi)
+    A = [np.vstack([Ab, 4 * gain]), np.vstack([Ab, gain, -gain]), np.vstack([Ab, -3 * gain])]
+    b = [np.append(bb, -4.0), np.concatenate([bb, [1.0, 1.0]]), np.append(bb, -3.0)]
+    K = np.array([[[0.0, 0.0]], [gain], [[0.0, 0.0]]])
+    k = np.array([[-1.0], [0.0], [1.0]])
+    return Partition(A, b, np.arange(3), K, k, lo, hi)
+
+
+def box_grid(cells: tuple[int, ...], n_laws: int | None, seed: int, n_out: int = 1) -> Partition:
+    """The box [-1, 1]^nθ cut into a grid; each cell gets a random law (every cell its own when
+    ``n_laws`` is None)."""
+    rng = np.random.default_rng(seed)
+    ntheta = len(cells)
+    edges = [np.linspace(-1.0, 1.0, c + 1) for c in cells]
+    A, b = [], []
+    for index in itertools.product(*(range(c) for c in cells)):
+        lo = np.array([edges[d][i] for d, i in enumerate(index)])
+        hi = np.array([edges[d][i + 1] for d, i in enumerate(index)])
+        rows, rhs = box_rows(lo, hi)
+        A.append(rows)
+        b.append(rhs)
+    laws, K, k = random_laws(rng, len(A), n_laws, n_out, ntheta)
+    return Partition(A, b, laws, K, k, -np.ones(ntheta), np.ones(ntheta))
+
+
+
+def voronoi(n_sites: int, ntheta: int, seed: int, *, n_laws: int | None = None, n_out: int = 2) -> Partition:
+    """Nearest-site cells of random sites in a box with very different units per coordinate.
+
+    Cell i = {θ : |s − s_i| ≤ |s − s_j| ∀ j} ∩ box, written in θ units through s = (θ − c) / d, and
+    kept with all its redundant rows, as a stress of the candidate filtering.
+    """
+    rng = np.random.default_rng(seed)
+    centre = rng.uniform(-5.0, 5.0, ntheta)
+    half = 10.0 ** rng.uniform(-2.0, 3.0, ntheta)
+    sites = rng.uniform(-1.0, 1.0, (n_sites, ntheta))
+    A, b = [], []
+    box_s, rhs_s = box_rows(-np.ones(ntheta), np.ones(ntheta))
+    for i in range(n_sites):
+        others = np.delete(sites, i, axis=0)
+        rows_s = np.vstack([2.0 * (others - sites[i]), box_s])
+        rhs = np.concatenate([(others**2).sum(1) - (sites[i] ** 2).sum(), rhs_s])
+        # rows_s · (θ − c)/d ≤ rhs   ⇔   (rows_s / d) θ ≤ rhs + (rows_s / d) c
+        rows = rows_s / half
+        A.append(rows)
+        b.append(rhs + rows @ centre)
+    laws, K, k = random_laws(rng, n_sites, n_laws, n_out, ntheta)
+    return Partition(A, b, laws, K, k, centre - half, centre + half)
+
+
+def interior_points(partition: Partition, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Uniform points of the box that lie inside exactly one region by BOUNDARY_MARGIN, and the law of
+    that region found by checking every region's inequalities."""
+    rng = np.random.default_rng(seed)
+    points = rng.uniform(partition.lo, partition.hi, (2 * n, partition.lo.size))
+    region = np.full(points.shape[0], -1)
+    inside_count = np.zeros(points.shape[0], dtype=int)
+    near_boundary = np.zeros(points.shape[0], dtype=bool)
+    for r, (A, b) in enumerate(zip(partition.region_A, partition.region_b, strict=True)):
+        norms = np.linalg.norm(A, axis=1)
+        slack = ((points @ A.T - b) / norms).max(axis=1)
+        inside = slack < -BOUNDARY_MARGIN
+        near_boundary |= np.abs(slack) <= BOUNDARY_MARGIN
+        inside_count += inside
+        region[inside] = r
+    keep = (inside_count == 1) & ~near_boundary
+    assert keep.sum() >= n, "too few sample points away from the region boundaries"
+    points, region = points[keep][:n], region[keep][:n]
+    return points, partition.law_of_region[region]
+
+
+def tree_paths(tree: SearchTree) -> list[int]:
+    """Depth of every leaf, found by walking the arrays."""
+    if tree.root < 0:
+        return [0]
+    depths, stack = [], [(tree.root, 0)]
+    while stack:
+        node, level = stack.pop()
+        for child in (tree.left[node], tree.right[node]):
+            if child < 0:
+                depths.append(level + 1)
+            else:
+                stack.append((int(child), level + 1))
+    return depths
+
+
+PARTITIONS = {
+    "saturated-1d": saturated_1d,
+    "saturated-2d": saturated_2d,
+    "grid-2d-distinct": lambda: box_grid((8, 8), None, seed=1),
+    "grid-3d-shared": lambda: box_grid((4, 3, 5), 7, seed=2),
+    "voronoi-2d": lambda: voronoi(40, 2, seed=3),
+    "voronoi-3d-shared": lambda: voronoi(40, 3, seed=4, n_laws=10),
+    "voronoi-4d": lambda: voronoi(16, 4, seed=5),
+}
+
+
+@pytest.fixture(scope="module", params=sorted(PARTITIONS))
+def case(request) -> tuple[Partition, SearchTree]:
+    partition = PARTITIONS[request.param]()
+    return partition, partition.tree()
+
+
+def test_locate_agrees_with_brute_force(case) -> None:
+    partition, tree = case
+    points, expected = interior_points(partition, N_POINTS, seed=11)
+    batch = tree.locate_batch(points)
+    single = np.array([tree.locate(p) for p in points])
+    np.testing.assert_array_equal(batch, expected)
+    np.testing.assert_array_equal(single, expected)
+    # A plain list takes the same path as an array.
+    assert tree.locate(points[0].tolist()) == expected[0]
+
+
+def test_reported_shape_matches_the_arrays(case) -> None:
+    partition, tree = case
+    depths = tree_paths(tree)
+    assert tree.depth == max(depths)
+    assert tree.n_leaves == len(depths) == tree.n_nodes + 1
+    used = set(tree.locate_batch(interior_points(partition, 2000, seed=12)[0]).tolist())
+    assert used == set(range(partition.n_laws))
+    # No binary tree with fewer levels can hold n_laws distinct leaves, and balanced splits keep the
+    # depth within a small factor of the least depth that its number of leaves allows.
+    floor = math.ceil(math.log2(partition.n_laws)) if partition.n_laws > 1 else 0
+    assert floor <= tree.depth <= 2 * math.ceil(math.log2(tree.n_leaves)) + 4
+    assert tree.nbytes == tree.n_nodes * (8 * tree.ntheta + 8 + 16)
+
+
+def test_balanced_splits_are_optimal_on_a_grid() -> None:
+    """An 8 × 8 grid of distinct laws is located in exactly 6 tests by halving along the grid lines."""
+    tree = box_grid((8, 8), None, seed=1).tree()
+    assert tree.depth == 6
+    assert tree.n_leaves == 64
+
+
+def test_merged_laws_shrink_the_tree() -> None:
+    """With 7 laws over 60 boxes the tree has fewer leaves than regions, and one leaf per law at least."""
+    partition = box_grid((4, 3, 5), 7, seed=2)
+    tree = partition.tree()
+    assert partition.n_laws <= tree.n_leaves < len(partition.region_A)
+
+
+def test_single_law_is_a_leaf() -> None:
+    partition = box_grid((3, 3), 1, seed=0)
+    tree = partition.tree()
+    assert (tree.root, tree.depth, tree.n_nodes, tree.n_leaves) == (-1, 0, 0, 1)
+    assert tree.locate([0.3, -0.2]) == 0
+    np.testing.assert_array_equal(tree.locate_batch(np.zeros((5, 2))), np.zeros(5))
+
+
+def test_dict_round_trip_through_json(case) -> None:
+    partition, tree = case
+    copy = SearchTree.from_dict(json.loads(json.dumps(tree.to_dict())))
+    for name in ("normal", "offset", "left", "right"):
+        np.testing.assert_array_equal(getattr(copy, name), getattr(tree, name))
+    assert (copy.root, copy.depth) == (tree.root, tree.depth)
+    points, expected = interior_points(partition, 500, seed=13)
+    np.testing.assert_array_equal(copy.locate_batch(points), expected)
+
+
+def test_overlapping_regions_are_refused() -> None:
+    A, b = box_rows(np.zeros(2), np.ones(2))
+    A2, b2 = box_rows(np.array([0.5, 0.0]), np.array([1.5, 1.0]))
+    with pytest.raises(ValueError, match="overlap"):
+        build_tree([A, A2], [b, b2], np.array([0, 1]), 2)
+
+
+def test_empty_region_is_refused() -> None:
+    A, b = box_rows(np.zeros(2), np.ones(2))
+    with pytest.raises(ValueError, match="empty interior"):
+        build_tree([A, A], [b, -b], np.array([0, 1]), 2)
+
+
+def test_progress_reports_every_node() -> None:
+    calls: list[tuple[int, int]] = []
+    partition = voronoi(20, 2, seed=6)
+    tree = build_tree(partition.region_A, partition.region_b, partition.law_of_region, partition.n_laws,
+                      progress=lambda done, open_: calls.append((done, open_)))
+    assert [done for done, _ in calls] == list(range(1, len(calls) + 1))
+    assert len(calls) >= tree.n_nodes + tree.n_leaves
+    assert calls[-1][1] == 0
+
+
+def test_point_evaluator_agrees_and_refuses_points_outside(case) -> None:
+    partition, tree = case
+    evaluate = partition.evaluator(tree)
+    points, expected = interior_points(partition, 2000, seed=14)
+    reference = partition.reference(points, expected)
+    values = np.array([evaluate(p) for p in points.tolist()])
+    np.testing.assert_allclose(values, reference, rtol=1e-12, atol=1e-12)
+    width = partition.hi - partition.lo
+    outside = partition.lo + width * np.array([[1.01] + [0.5] * (width.size - 1), [-0.01] * width.size])
+    assert all(evaluate(p) is None for p in outside.tolist())
+    assert evaluate([math.nan] * width.size) is None
+    # On the boundary of F, within the tolerance, θ is still inside.
+    assert evaluate(partition.hi.tolist()) is not None
