@@ -205,7 +205,7 @@ class ArtefactStore:
         return data
 
     def _stat_key(self, folder: pathlib.Path, manifest: dict[str, Any]) -> tuple[tuple[int, int], ...]:
-        keys = []
+        keys = [(0, folder.stat().st_mtime_ns)]  # the folder's mtime changes when a file is added or removed
         for file in [MANIFEST_FILE, *sorted(manifest["files"])]:
             try:
                 st = (folder / file).stat()
