@@ -1,4 +1,6 @@
-"""A child process that writes versions into a store: ``python -m tests.synthesis.store_writer ROOT NAME COUNT SIZE TAG``.
+"""A child process that writes versions into a store (see main); run by the store tests.
+
+    python -m tests.synthesis.store_writer ROOT NAME COUNT SIZE TAG
 
 Each version has distinct content (the tag and its index), files of SIZE bytes; it prints one line per
 version it stored, ``<index> <version>``.  The store tests run two at once, or kill one with SIGKILL.
