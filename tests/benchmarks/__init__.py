@@ -1,0 +1,230 @@
+"""Benchmarks of empc, run by ``make bench`` (``python -m tests.benchmarks.run_all``).
+
+Convention: every ``bench_*.py`` module here has ``main(quick: bool = False) -> dict`` that prints a
+table and returns its results; ``quick=True`` is a tiny smoke size, run by ``test_smoke.py`` in
+``make test``. Each module also runs on its own: ``python -m tests.benchmarks.bench_<name>``.
+
+This package also holds the small harness the mp-QP benchmarks share:
+
+* :class:`TimedWorker`: a child process that runs one job at a time under a hard timeout, killed and
+  restarted when a job overruns, so a hanging solver cannot stall a run;
+* :func:`ppopt_available`, :func:`ppopt_job`, :func:`ours_job`: the two solvers as worker jobs, each
+  timed inside the worker and evaluated at the given check points afterwards (not timed);
+* :func:`write_table`: a fixed-width table on stdout, and the same rows as CSV and markdown files.
+"""
+
+from __future__ import annotations
+
+import csv
+import importlib.util
+import multiprocessing
+import os
+import pathlib
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+REPO_ROOT = pathlib.Path(__file__).resolve().parents[2]
+OUT_DIR = REPO_ROOT / "out" / "bench"
+
+#: ppopt's fastest serial mp-QP algorithm on MPQP1 here (geometric, Spjøtvold et al.); measured
+#: against 'graph' and 'combinatorial', which took 20× and 200× longer on mpqp1-003.
+PPOPT_ALGORITHM = "geometric"
+#: ppopt sub-solvers: gurobi is its only LP back end installed (cvxopt/glpk is not; gurobipy's
+#: size-limited license covers these LPs), daqp its fastest QP back end.
+PPOPT_SOLVERS = {"lp": "gurobi", "qp": "daqp"}
+
+
+def ppopt_available() -> bool:
+    return importlib.util.find_spec("ppopt") is not None
+
+
+# -- problems as plain data (what crosses the process boundary) ---------------------------------
+
+def problem_to_dict(problem: Any) -> dict[str, np.ndarray | None]:
+    names = ("H", "f", "F", "A", "b", "B", "theta_min", "theta_max", "A_theta", "b_theta")
+    data = {name: np.array(getattr(problem, name)) for name in names}
+    if data["A_theta"] is not None and data["A_theta"].size == 0:
+        data["A_theta"] = data["b_theta"] = None
+    return data
+
+
+def problem_from_dict(data: dict[str, np.ndarray | None]) -> Any:
+    from services.explicit import MPQP
+
+    return MPQP(**data)
+
+
+# -- the jobs ------------------------------------------------------------------------------------
+
+def ppopt_job(problem: dict, points: np.ndarray, algorithm: str = PPOPT_ALGORITHM,
+              solvers: dict[str, str] | None = None) -> dict:
+    """Build ppopt's MPQP_Program and solve it; time both; then evaluate the solution at ``points``.
+
+    ppopt's form: min ½xᵀQx + θᵀHᵀx + cᵀx  s.t.  A x ≤ b + Fθ,  A_t θ ≤ b_t  (so its H is our F
+    and its F is our B). Its setup (redundancy removal by LP) is part of its solve time.
+    """
+    from ppopt.mp_solvers.solve_mpqp import mpqp_algorithm, solve_mpqp
+    from ppopt.mpqp_program import MPQP_Program
+    from ppopt.solver import Solver
+
+    ntheta = problem["theta_min"].size
+    A_t = [np.eye(ntheta), -np.eye(ntheta)]
+    b_t = [problem["theta_max"], -problem["theta_min"]]
+    if problem["A_theta"] is not None:
+        A_t.append(problem["A_theta"])
+        b_t.append(problem["b_theta"])
+    start = time.perf_counter()
+    program = MPQP_Program(
+        np.array(problem["A"], dtype=float), problem["b"].reshape(-1, 1).astype(float),
+        problem["f"].reshape(-1, 1).astype(float), np.array(problem["F"], dtype=float),
+        np.array(problem["H"], dtype=float), np.vstack(A_t), np.concatenate(b_t).reshape(-1, 1),
+        np.array(problem["B"], dtype=float), solver=Solver(dict(solvers or PPOPT_SOLVERS)),
+    )
+    setup = time.perf_counter() - start
+    solution = solve_mpqp(program, mpqp_algorithm[algorithm])
+    seconds = time.perf_counter() - start
+    values = np.full((len(points), problem["H"].shape[0]), np.nan)
+    for i, theta in enumerate(points):
+        z = solution.evaluate(np.asarray(theta, dtype=float).reshape(-1, 1))
+        if z is not None:
+            values[i] = np.asarray(z, dtype=float).reshape(-1)
+    return {"regions": len(solution.critical_regions), "seconds": seconds, "setup_seconds": setup,
+            "values": values}
+
+
+def ours_job(problem: dict, points: np.ndarray, time_limit: float, outputs: Sequence[int] | None = None,
+             max_regions: int = 100_000, centres: int = 0) -> dict:
+    """``services.explicit.solve`` timed, then ``law.evaluate`` at ``points`` (and, with ``centres`` > 0,
+    at up to that many region Chebyshev centres, returned as ``centre_points``/``centre_values``)."""
+    from services.explicit import SolverSettings, solve
+
+    mpqp = problem_from_dict(problem)
+    settings = SolverSettings(max_regions=max_regions, time_limit=time_limit)
+    start = time.perf_counter()
+    law = solve(mpqp, outputs=outputs, settings=settings)
+    seconds = time.perf_counter() - start
+    result = {"regions": law.n_regions, "laws": law.n_laws, "depth": law.depth, "seconds": seconds,
+              "values": law.evaluate(np.asarray(points, dtype=float).reshape(len(points), -1))}
+    if centres:
+        chosen = law.regions[:: max(1, len(law.regions) // centres)][:centres]
+        cpoints = np.array([r.center for r in chosen]).reshape(len(chosen), -1)
+        result["centre_points"] = cpoints
+        result["centre_values"] = law.evaluate(cpoints)
+    return result
+
+
+JOBS: dict[str, Callable[..., dict]] = {"ppopt": ppopt_job, "ours": ours_job}
+
+
+def _worker_main(conn: Any) -> None:  # pragma: no cover - runs in the child
+    import warnings
+
+    warnings.filterwarnings("ignore")
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, 1)  # ppopt prints progress on stdout
+    while True:
+        message = conn.recv()
+        if message is None:
+            return
+        name, kwargs = message
+        try:
+            result = JOBS[name](**kwargs)
+        except Exception as exc:  # reported to the parent, which records it per problem
+            result = {"error": f"{type(exc).__name__}: {exc}"}
+        conn.send(result)
+
+
+class TimedWorker:
+    """One child process (spawned) that runs :data:`JOBS` one at a time, each under a hard timeout."""
+
+    def __init__(self) -> None:
+        self._context = multiprocessing.get_context("spawn")
+        self._process: Any = None
+        self._conn: Any = None
+
+    def _start(self) -> None:
+        parent, child = self._context.Pipe()
+        self._process = self._context.Process(target=_worker_main, args=(child,), daemon=True)
+        self._process.start()
+        child.close()
+        self._conn = parent
+
+    def run(self, name: str, timeout: float, **kwargs: Any) -> dict:
+        """The job's result dict, ``{"error": "timeout"}`` after ``timeout`` s (the child is killed),
+        or ``{"error": ...}`` when the job raised or the child died."""
+        if self._process is None or not self._process.is_alive():
+            self._start()
+        self._conn.send((name, kwargs))
+        if self._conn.poll(timeout):
+            try:
+                return self._conn.recv()
+            except EOFError:
+                self.close()
+                return {"error": "worker died"}
+        self.kill()
+        return {"error": "timeout"}
+
+    def kill(self) -> None:
+        if self._process is not None:
+            self._process.kill()
+            self._process.join(5)
+        self._process = None
+
+    def close(self) -> None:
+        if self._process is not None and self._process.is_alive():
+            try:
+                self._conn.send(None)
+                self._process.join(5)
+            except (BrokenPipeError, OSError):
+                pass
+        self.kill()
+
+    def __enter__(self) -> TimedWorker:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+# -- tables --------------------------------------------------------------------------------------
+
+def _cell(value: Any) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, float):
+        if value != value:  # NaN
+            return "-"
+        return f"{value:.3g}" if abs(value) < 1e4 else f"{value:.3e}"
+    return str(value)
+
+
+def format_table(columns: Sequence[str], rows: Sequence[dict]) -> str:
+    cells = [[_cell(row.get(c)) for c in columns] for row in rows]
+    widths = [max([len(c)] + [len(r[i]) for r in cells]) for i, c in enumerate(columns)]
+    lines = ["  ".join(c.rjust(w) for c, w in zip(columns, widths, strict=True))]
+    lines += ["  ".join(v.rjust(w) for v, w in zip(r, widths, strict=True)) for r in cells]
+    return "\n".join(lines)
+
+
+def write_table(name: str, columns: Sequence[str], rows: Sequence[dict], notes: Sequence[str] = (),
+                out_dir: pathlib.Path | None = OUT_DIR) -> str:
+    """Print the table (and notes), and write ``<out_dir>/<name>.csv`` and ``.md``; returns the text."""
+    text = format_table(columns, rows)
+    print(text)
+    for note in notes:
+        print(note)
+    if out_dir is not None:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        with open(out_dir / f"{name}.csv", "w", newline="") as handle:
+            writer = csv.writer(handle)
+            writer.writerow(columns)
+            for row in rows:
+                writer.writerow([_cell(row.get(c)) for c in columns])
+        md = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+        md += ["| " + " | ".join(_cell(row.get(c)) for c in columns) + " |" for row in rows]
+        md += [""] + [f"- {n}" for n in notes]
+        (out_dir / f"{name}.md").write_text("\n".join(md) + "\n")
+    return text

@@ -1,0 +1,204 @@
+"""MPQP1 (100 mp-QPs): ``services.explicit.solve`` against ppopt, side by side in one run.
+
+    .venv/bin/python -m tests.benchmarks.bench_mpqp1 [--limit 100] [--points 200] [--problems 1,2,3]
+                                                     [--only ours|ppopt] [--quick]
+
+For every problem, each solver runs in its own worker process (``tests.benchmarks.TimedWorker``)
+with the same per-problem time limit: ours through ``SolverSettings.time_limit``, ppopt (which has
+no limit of its own) by killing its worker. Times are measured inside the workers around the solve
+alone. Each finished solution is then evaluated at the same random θ in the box and compared with
+piqp at tight tolerances (``tests.explicit.oracle``): the max relative error over the points where
+both are feasible, and the number of points where they disagree about feasibility (points within
+1e-7 of the feasible set's boundary, by an LP margin, are not counted). Our law is also checked at
+up to 100 of its region centres.
+
+Writes ``out/bench/mpqp1.{csv,md,json}`` (``mpqp1_<only>`` with --only) and prints the table,
+the totals, the ratio of total times over the problems both finished, and region-count agreement.
+Targets (issue 2 §5): every problem within 100 s, ≥ 95 within 10 s, total ≥ 10× below ppopt,
+the same region count wherever ppopt finishes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import sys
+import time
+
+import numpy as np
+
+from tests.benchmarks import (
+    OUT_DIR,
+    PPOPT_ALGORITHM,
+    PPOPT_SOLVERS,
+    TimedWorker,
+    ppopt_available,
+    problem_to_dict,
+    write_table,
+)
+from tests.benchmarks.mpqp1 import load_mpqp1
+from tests.explicit.oracle import PiqpOracle, feasibility_margin, relative_error, solve_qp
+
+FULL_LIMIT = 100.0
+FULL_POINTS = 200
+QUICK_PROBLEMS = (39, 20, 3)
+QUICK_LIMIT = 30.0
+QUICK_POINTS = 30
+#: Points closer than this (LP margin) to the feasible set's boundary are not judged on feasibility.
+BOUNDARY_MARGIN = 1e-7
+COLUMNS = ("problem", "nz", "m", "ntheta", "regions", "laws", "depth", "seconds", "max_err", "mismatch",
+           "pp_regions", "pp_seconds", "pp_max_err", "pp_mismatch", "same_regions")
+
+
+def check_against_piqp(problem, points: np.ndarray, values: np.ndarray, oracle: PiqpOracle) -> dict:
+    """Max relative error where both are feasible; count of feasibility disagreements off the boundary."""
+    worst, mismatch, compared = 0.0, 0, 0
+    for theta, value in zip(points, values, strict=True):
+        reference = solve_qp(problem, theta, oracle)
+        feasible = not np.any(np.isnan(value))
+        if reference is not None and feasible:
+            worst = max(worst, relative_error(value, reference))
+            compared += 1
+        elif (reference is not None) != feasible:
+            if abs(feasibility_margin(problem, theta)) > BOUNDARY_MARGIN:
+                mismatch += 1
+    return {"max_err": worst, "mismatch": mismatch, "compared": compared}
+
+
+def _warm_up(worker: TimedWorker, name: str, problem: dict, limit: float) -> None:
+    """One untimed solve of a tiny problem: imports, numba JIT, solver start-up."""
+    kwargs = {"problem": problem, "points": np.zeros((0, problem["theta_min"].size))}
+    if name == "ours":
+        kwargs["time_limit"] = limit
+    worker.run(name, max(60.0, limit), **kwargs)
+
+
+def run(problems: list, limit: float, n_points: int, which: tuple[str, ...], seed: int = 0) -> list[dict]:
+    rng = np.random.default_rng(seed)
+    oracle = PiqpOracle()
+    rows = []
+    workers = {name: TimedWorker() for name in which}
+    try:
+        smallest = problem_to_dict(min(problems, key=lambda p: p.problem.nz * p.problem.m).problem)
+        for name, worker in workers.items():
+            _warm_up(worker, name, smallest, limit)
+        for item in problems:
+            p = item.problem
+            data = problem_to_dict(p)
+            points = rng.uniform(p.theta_min, p.theta_max, size=(n_points, p.ntheta))
+            row: dict = {"problem": item.name, "nz": p.nz, "m": p.m, "ntheta": p.ntheta}
+            if "ppopt" in workers:
+                res = workers["ppopt"].run("ppopt", limit, problem=data, points=points)
+                if "error" in res:
+                    row["pp_error"] = res["error"]
+                else:
+                    row.update(pp_regions=res["regions"], pp_seconds=res["seconds"])
+                    chk = check_against_piqp(p, points, res["values"], oracle)
+                    row.update(pp_max_err=chk["max_err"], pp_mismatch=chk["mismatch"])
+            if "ours" in workers:
+                res = workers["ours"].run("ours", 1.5 * limit + 30.0, problem=data, points=points,
+                                          time_limit=limit, centres=100)
+                if "error" in res:
+                    row["error"] = res["error"]
+                else:
+                    row.update(regions=res["regions"], laws=res["laws"], depth=res["depth"],
+                               seconds=res["seconds"])
+                    chk = check_against_piqp(p, points, res["values"], oracle)
+                    cchk = check_against_piqp(p, res["centre_points"], res["centre_values"], oracle)
+                    row.update(max_err=max(chk["max_err"], cchk["max_err"]),
+                               mismatch=chk["mismatch"] + cchk["mismatch"])
+            if row.get("regions") is not None and row.get("pp_regions") is not None:
+                row["same_regions"] = "yes" if row["regions"] == row["pp_regions"] else "NO"
+            rows.append(row)
+            status = " ".join(f"{k}={row[k]}" for k in ("error", "pp_error") if k in row)
+            print(f"  {item.name}: ours {row.get('seconds', '-')} s, ppopt {row.get('pp_seconds', '-')} s "
+                  f"{status}", file=sys.stderr, flush=True)
+    finally:
+        for worker in workers.values():
+            worker.close()
+    return rows
+
+
+def summarise(rows: list[dict], limit: float, which: tuple[str, ...]) -> dict:
+    summary: dict = {"problems": len(rows), "limit_s": limit, "ppopt_algorithm": PPOPT_ALGORITHM,
+                     "ppopt_solvers": PPOPT_SOLVERS}
+    if "ours" in which:
+        done = [r for r in rows if r.get("seconds") is not None]
+        summary.update(
+            ours_finished=len(done), ours_total_s=sum(r["seconds"] for r in done),
+            ours_within_10s=sum(r["seconds"] <= 10.0 for r in done),
+            ours_within_100s=sum(r["seconds"] <= 100.0 for r in done),
+            ours_max_err=max([r["max_err"] for r in done], default=None),
+            ours_mismatch=sum(r["mismatch"] for r in done),
+            ours_failed=[f"{r['problem']}: {r['error']}" for r in rows if "error" in r],
+        )
+    if "ppopt" in which:
+        done = [r for r in rows if r.get("pp_seconds") is not None]
+        summary.update(
+            ppopt_finished=len(done), ppopt_total_s=sum(r["pp_seconds"] for r in done),
+            ppopt_max_err=max([r["pp_max_err"] for r in done], default=None),
+            ppopt_mismatch=sum(r["pp_mismatch"] for r in done),
+            ppopt_failed=[f"{r['problem']}: {r['pp_error']}" for r in rows if "pp_error" in r],
+        )
+    if "ours" in which and "ppopt" in which:
+        both = [r for r in rows if r.get("seconds") is not None and r.get("pp_seconds") is not None]
+        ours_t = sum(r["seconds"] for r in both)
+        pp_t = sum(r["pp_seconds"] for r in both)
+        summary.update(
+            both_finished=len(both), both_ours_total_s=ours_t, both_ppopt_total_s=pp_t,
+            ratio_ppopt_over_ours=(pp_t / ours_t) if ours_t > 0 else None,
+            same_regions=sum(r["regions"] == r["pp_regions"] for r in both),
+            different_regions=[f"{r['problem']}: ours {r['regions']} ppopt {r['pp_regions']}"
+                               for r in both if r["regions"] != r["pp_regions"]],
+            # ppopt timed out (killed at the limit) where we finished: its time is at least the limit.
+            ppopt_timeouts_we_finished=sum(r.get("pp_error") == "timeout" and r.get("seconds") is not None
+                                           for r in rows),
+        )
+    return summary
+
+
+def main(quick: bool = False, *, problems: list[int] | None = None, limit: float | None = None,
+         n_points: int | None = None, only: str | None = None, out_dir: pathlib.Path | None = None) -> dict:
+    """Run the benchmark; ``quick``: 3 small problems, 30 s limit, 30 points, output in out/bench/quick."""
+    which = ("ppopt", "ours") if only is None else (only,)
+    if "ppopt" in which and not ppopt_available():
+        print("ppopt is not installed (the 'bench' extra): its side is skipped", file=sys.stderr)
+        which = tuple(w for w in which if w != "ppopt")
+    limit = limit if limit is not None else (QUICK_LIMIT if quick else FULL_LIMIT)
+    n_points = n_points if n_points is not None else (QUICK_POINTS if quick else FULL_POINTS)
+    chosen = problems if problems is not None else (list(QUICK_PROBLEMS) if quick else None)
+    everything = load_mpqp1()
+    selected = everything if chosen is None else [everything[i - 1] for i in chosen]
+    out_dir = out_dir if out_dir is not None else (OUT_DIR / "quick" if quick else OUT_DIR)
+    start = time.perf_counter()
+    rows = run(selected, limit, n_points, which)
+    summary = summarise(rows, limit, which)
+    summary["wall_s"] = time.perf_counter() - start
+    notes = [f"{k}: {v}" for k, v in summary.items()]
+    name = "mpqp1" if only is None else f"mpqp1_{only}"
+    write_table(name, COLUMNS, rows, notes, out_dir)
+    payload = {"summary": summary, "rows": rows}
+    (out_dir / f"{name}.json").write_text(json.dumps(payload, indent=1, default=str))
+    return {"summary": summary, "rows": rows}
+
+
+def _cli() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--limit", type=float, default=None, help="seconds per problem and solver")
+    parser.add_argument("--points", type=int, default=None, help="random θ checked per problem")
+    parser.add_argument("--problems", type=str, default=None, help="1-based indices, e.g. 1,2,3 or 1-20")
+    parser.add_argument("--only", choices=("ours", "ppopt"), default=None)
+    args = parser.parse_args()
+    problems = None
+    if args.problems:
+        problems = []
+        for part in args.problems.split(","):
+            lo, _, hi = part.partition("-")
+            problems += list(range(int(lo), int(hi or lo) + 1))
+    main(args.quick, problems=problems, limit=args.limit, n_points=args.points, only=args.only)
+
+
+if __name__ == "__main__":
+    _cli()

@@ -1,0 +1,187 @@
+"""An independent online oracle for mp-QPs: solve the QP at one θ with piqp, and certify a z by KKT.
+
+Nothing here uses services.explicit beyond reading the fields of an ``MPQP`` (H, f, F, A, b, B and
+the parameter set), so it can judge the explicit solver without sharing its code.
+
+    minimise  ½ zᵀ H z + (f + F θ)ᵀ z   subject to   A z ≤ b + B θ
+
+* :func:`solve_qp` returns z*(θ) (or None when piqp reports the QP primal infeasible), polished
+  by one exact equality-constrained solve on piqp's active set when that passes the KKT check.
+* :func:`feasibility_margin` is an LP (HiGHS) that says how far θ is from the boundary of the
+  feasible parameter set, so that tests can skip points where "feasible" is a matter of rounding.
+* :func:`kkt_residual` certifies that a candidate z is optimal: primal infeasibility, and the
+  stationarity residual of the best non-negative multipliers on the (nearly) active rows (NNLS),
+  which stays meaningful when the active rows are linearly dependent (LICQ failure).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import piqp
+import scipy.optimize
+
+#: piqp's absolute and relative stopping tolerances.
+PIQP_EPS = 1e-11
+#: Slack (relative to the row scale) under which a row counts as active when polishing and certifying.
+ACTIVE_SLACK = 1e-7
+#: A KKT residual below this (relative) accepts the polished z.
+POLISH_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class QPData:
+    """The QP at one θ in the form min ½zᵀHz + qᵀz s.t. G z ≤ h."""
+
+    H: np.ndarray
+    q: np.ndarray
+    G: np.ndarray
+    h: np.ndarray
+
+
+def qp_at(problem, theta: np.ndarray) -> QPData:
+    """The QP of ``problem`` (an MPQP) at the parameter ``theta``."""
+    theta = np.asarray(theta, dtype=float).reshape(-1)
+    H = np.asarray(problem.H, dtype=float)
+    q = np.asarray(problem.f, dtype=float) + np.asarray(problem.F, dtype=float) @ theta
+    G = np.asarray(problem.A, dtype=float).reshape(-1, H.shape[0])
+    B = np.asarray(problem.B, dtype=float).reshape(G.shape[0], -1)
+    h = np.asarray(problem.b, dtype=float) + B @ theta
+    return QPData(H, q, G, h)
+
+
+def in_parameter_set(problem, theta: np.ndarray, tol: float = 0.0) -> bool:
+    """θ inside the box and A_theta θ ≤ b_theta (up to ``tol``, absolute)."""
+    theta = np.asarray(theta, dtype=float).reshape(-1)
+    if np.any(theta < problem.theta_min - tol) or np.any(theta > problem.theta_max + tol):
+        return False
+    A_theta = getattr(problem, "A_theta", None)
+    if A_theta is not None and np.size(A_theta):
+        return bool(np.all(np.asarray(A_theta) @ theta <= np.asarray(problem.b_theta) + tol))
+    return True
+
+
+class PiqpOracle:
+    """Reusable piqp dense solver at tight tolerances (one instance per problem size is cheapest)."""
+
+    def __init__(self, eps: float = PIQP_EPS, max_iter: int = 500) -> None:
+        self.eps = eps
+        self.max_iter = max_iter
+
+    def _solver(self) -> piqp.DenseSolver:
+        solver = piqp.DenseSolver()
+        solver.settings.eps_abs = self.eps
+        solver.settings.eps_rel = self.eps
+        solver.settings.max_iter = self.max_iter
+        solver.settings.verbose = False
+        return solver
+
+    def solve(self, qp: QPData) -> tuple[str, np.ndarray | None, np.ndarray | None]:
+        """piqp on one QP: (status name, z, multipliers of G z ≤ h) with z = None unless solved."""
+        solver = self._solver()
+        G = np.asfortranarray(qp.G) if qp.G.shape[0] else None
+        h = qp.h if qp.G.shape[0] else None
+        solver.setup(np.asfortranarray(qp.H), qp.q, None, None, G, None, h)
+        status = solver.solve()
+        name = status.name
+        if status != piqp.Status.PIQP_SOLVED:
+            return name, None, None
+        lam = np.array(solver.result.z_u, dtype=float) if qp.G.shape[0] else np.zeros(0)
+        return name, np.array(solver.result.x, dtype=float), lam
+
+
+_DEFAULT = PiqpOracle()
+
+
+def _row_scale(G: np.ndarray, h: np.ndarray) -> np.ndarray:
+    return np.maximum(np.maximum(np.linalg.norm(G, axis=1), np.abs(h)), 1.0)
+
+
+def kkt_residual(problem, theta: np.ndarray, z: np.ndarray) -> float:
+    """A scale-free certificate of optimality of z at θ (0 for the exact optimiser).
+
+    The maximum of (i) the worst relative violation of A z ≤ b + Bθ and (ii) the relative
+    stationarity residual min_{λ ≥ 0} ‖Hz + q + G_Aᵀλ‖ over the rows within ``ACTIVE_SLACK`` of
+    active, solved by NNLS so that dependent active rows cause no trouble. Inactive rows get zero
+    multipliers, so complementarity holds by construction.
+    """
+    qp = qp_at(problem, theta)
+    z = np.asarray(z, dtype=float).reshape(-1)
+    scale = _row_scale(qp.G, qp.h) * max(1.0, float(np.linalg.norm(z)))
+    slack = (qp.h - qp.G @ z) / scale if qp.G.shape[0] else np.zeros(0)
+    primal = float(max(0.0, -slack.min())) if slack.size else 0.0
+    grad = qp.H @ z + qp.q
+    active = np.flatnonzero(slack <= ACTIVE_SLACK) if slack.size else np.zeros(0, dtype=int)
+    if active.size:
+        _, stationarity = scipy.optimize.nnls(-qp.G[active].T, grad)
+    else:
+        stationarity = float(np.linalg.norm(grad))
+    gscale = max(1.0, float(np.linalg.norm(qp.q)), float(np.linalg.norm(qp.H @ z)))
+    return max(primal, float(stationarity) / gscale)
+
+
+def _polish(problem, theta: np.ndarray, qp: QPData, z: np.ndarray) -> np.ndarray:
+    """Solve the KKT equations exactly on piqp's active set; keep the result only if it certifies."""
+    if not qp.G.shape[0]:
+        return np.linalg.solve(qp.H, -qp.q)
+    scale = _row_scale(qp.G, qp.h)
+    active = np.flatnonzero((qp.h - qp.G @ z) / scale <= ACTIVE_SLACK)
+    nz = qp.H.shape[0]
+    GA = qp.G[active]
+    kkt = np.block([[qp.H, GA.T], [GA, np.zeros((active.size, active.size))]])
+    rhs = np.concatenate([-qp.q, qp.h[active]])
+    sol = np.linalg.lstsq(kkt, rhs, rcond=None)[0]
+    candidate = sol[:nz]
+    if kkt_residual(problem, theta, candidate) <= min(POLISH_TOL, kkt_residual(problem, theta, z)):
+        return candidate
+    return z
+
+
+def solve_qp(problem, theta: np.ndarray, oracle: PiqpOracle | None = None) -> np.ndarray | None:
+    """z*(θ) by piqp at tight tolerances, or None when θ is outside the parameter set or the QP is infeasible.
+
+    Any piqp status other than solved or primal infeasible raises, so a numerical failure of the
+    oracle is never mistaken for infeasibility.
+    """
+    theta = np.asarray(theta, dtype=float).reshape(-1)
+    if not in_parameter_set(problem, theta):
+        return None
+    qp = qp_at(problem, theta)
+    status, z, _ = (oracle or _DEFAULT).solve(qp)
+    if status == "PIQP_PRIMAL_INFEASIBLE":
+        return None
+    if z is None:
+        raise RuntimeError(f"piqp did not solve the QP at θ={theta.tolist()}: {status}")
+    return _polish(problem, theta, qp, z)
+
+
+def feasibility_margin(problem, theta: np.ndarray) -> float:
+    """max t s.t. G z + t·‖G_i‖ ≤ h (t ≤ 1): > 0 strictly feasible, < 0 infeasible, ≈ 0 on the boundary.
+
+    Rows are normalised by their norm (rows with G_i = 0 by 1), so t is a distance-like margin in z
+    for ordinary rows. Solved by scipy's HiGHS, independently of piqp.
+    """
+    qp = qp_at(problem, theta)
+    if not qp.G.shape[0]:
+        return 1.0
+    nz = qp.H.shape[0]
+    norms = np.linalg.norm(qp.G, axis=1)
+    norms = np.where(norms > 0, norms, 1.0)
+    A_ub = np.hstack([qp.G / norms[:, None], np.ones((qp.G.shape[0], 1))])
+    b_ub = qp.h / norms
+    cost = np.zeros(nz + 1)
+    cost[-1] = -1.0
+    bounds = [(None, None)] * nz + [(None, 1.0)]
+    res = scipy.optimize.linprog(cost, A_ub=A_ub, b_ub=b_ub, bounds=bounds, method="highs")
+    if res.status != 0:
+        where = np.asarray(theta).tolist()
+        raise RuntimeError(f"HiGHS failed on the feasibility LP at θ={where}: {res.message}")
+    return float(res.x[-1])
+
+
+def relative_error(z: np.ndarray, reference: np.ndarray) -> float:
+    """max_i |z_i − ref_i| / max(1, ‖ref‖_∞): the 'relative' of the property tests."""
+    z = np.asarray(z, dtype=float)
+    reference = np.asarray(reference, dtype=float)
+    return float(np.max(np.abs(z - reference)) / max(1.0, float(np.max(np.abs(reference)))))
