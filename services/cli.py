@@ -11,6 +11,7 @@ import sys
 #: under the one shared ``empc serve`` command (``empc serve synthesis``, ``empc serve logger`` ...).
 COMMAND_MODULES = (
     "services.explicit.commands",
+    "services.logger.commands",
     "services.synthesis.commands",
 )
 

@@ -8,6 +8,7 @@ parser are used directly: they are several times faster than ``json`` over dicts
 
 from __future__ import annotations
 
+import functools
 from typing import TypeVar
 
 from pydantic import ValidationError
@@ -40,8 +41,13 @@ def model_for(channel: Channel | str) -> type[BusMessage]:
     return MESSAGE_TYPES[Channel(channel)]
 
 
+#: Distinct keys remembered by :func:`model_for_key`: a few per drive.
+_KEY_CACHE_SIZE = 4096
+
+
+@functools.lru_cache(maxsize=_KEY_CACHE_SIZE)
 def model_for_key(key: str) -> type[BusMessage]:
-    """The message model published on the concrete key expression ``key``."""
+    """The message model published on the concrete key expression ``key`` (parsed once per key)."""
     parsed = parse_key(key)
     if isinstance(parsed, ArtefactKey):
         raise DecodeError(f"{key!r} serves artefact files, not bus messages")

@@ -1,16 +1,3 @@
-"""Fixtures of the bus tests."""
+"""Fixtures of these tests: ``processes`` starts real children and always stops them."""
 
-from __future__ import annotations
-
-import pytest
-
-from tests.bus.processes import Processes
-
-
-@pytest.fixture
-def processes(tmp_path):
-    group = Processes(tmp_path)
-    try:
-        yield group
-    finally:
-        group.stop_all()
+from tests.bus.processes import processes  # noqa: F401 - a fixture, found by name

@@ -11,6 +11,8 @@ import sys
 import time
 from collections.abc import Callable
 
+import pytest
+
 REPO_ROOT = pathlib.Path(__file__).resolve().parents[2]
 #: Seconds a child gets to exit after SIGTERM before it is killed.
 STOP_GRACE_S = 5.0
@@ -76,3 +78,13 @@ class Processes:
             except subprocess.TimeoutExpired:
                 os.killpg(child.pid, signal.SIGKILL)
                 child.wait(timeout=STOP_GRACE_S)
+
+
+@pytest.fixture
+def processes(tmp_path: pathlib.Path):
+    """A :class:`Processes` whose children are all stopped when the test ends, passed or failed."""
+    group = Processes(tmp_path)
+    try:
+        yield group
+    finally:
+        group.stop_all()

@@ -1,0 +1,28 @@
+"""Every constant of the logger in one place."""
+
+from __future__ import annotations
+
+#: Uncompressed bytes a chunk collects before it is compressed and written. After kill -9 at most
+#: one chunk (or ``DEFAULT_FLUSH_S`` of messages, whichever is less) is lost.
+DEFAULT_CHUNK_BYTES = 1 << 20
+#: Seconds after which a partly filled chunk is written anyway, so a quiet session reaches disk.
+DEFAULT_FLUSH_S = 1.0
+
+#: MCAP encodings that Foxglove understands for our JSON messages.
+MESSAGE_ENCODING = "json"
+SCHEMA_ENCODING = "jsonschema"
+#: MCAP header profile: empty, as the file follows no ROS profile.
+PROFILE = ""
+#: Writer named in the MCAP header.
+LIBRARY = "empc"
+#: Name of the MCAP metadata record holding the sequence-gap counters of one file.
+SEQUENCE_METADATA = "empc.sequence"
+#: MCAP's message sequence field is 32 bits wide.
+MCAP_SEQUENCE_MODULUS = 1 << 32
+
+#: Rotated files are named ``<stem>-NNNN<suffix>``: sortable, and never the unrotated name.
+ROTATED_NAME = "{stem}-{index:04d}{suffix}"
+
+#: Seconds between two progress lines of the logger node, and between two looks at the writer clock.
+REPORT_PERIOD_S = 5.0
+TICK_S = 0.05

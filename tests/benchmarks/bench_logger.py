@@ -1,0 +1,133 @@
+"""Logger throughput: bus messages per second into MCAP, and whether any were lost.
+
+    .venv/bin/python -m tests.benchmarks.bench_logger [--quick] [--messages N] [--rate R]
+
+Two measurements:
+- ``writer``: ``McapSessionWriter.write_received`` in one process, the logger's own cost per
+  message (decode with the bus codec, sequence bookkeeping, MCAP chunking with zstd);
+- ``zenoh``: a publisher process's measurements through loopback Zenoh into a separate
+  ``serve logger`` process, then read back from the file: the rate at which the logger recorded
+  them and the sequence gaps it saw. Target (issue 5): at least 50 000 messages/s without a gap.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+
+import zenoh
+
+from services.bus import Measurement, drive_key, encode, peer_config
+from services.logger import McapSessionReader, McapSessionWriter
+from tests.bus.processes import free_port
+
+REPO_ROOT = pathlib.Path(__file__).resolve().parents[2]
+TARGET_RATE = 50_000
+FULL_MESSAGES = 300_000
+QUICK_MESSAGES = 20_000
+#: Bounds of every wait, in seconds.
+READY_TIMEOUT_S = 20.0
+MATCH_TIMEOUT_S = 10.0
+STOP_TIMEOUT_S = 30.0
+TOPIC = drive_key("bench", "measurement")
+
+
+def _payloads(count: int) -> list[bytes]:
+    return [encode(Measurement(seq=k, t=k * 1e-4, theta_e=0.1 * k, omega_m=209.4, i_dq=(0.0, 1.5)))
+            for k in range(count)]
+
+
+def bench_writer(folder: pathlib.Path, count: int) -> dict:
+    payloads = _payloads(count)
+    start = time.perf_counter()
+    with McapSessionWriter(folder / "writer.mcap") as writer:
+        for data in payloads:
+            writer.write_received(TOPIC, data)
+    elapsed = time.perf_counter() - start
+    return {"messages": count, "rate": count / elapsed, "missing": writer.sequences.missing}
+
+
+def _wait_ready(process: subprocess.Popen, log: pathlib.Path) -> None:
+    deadline = time.monotonic() + READY_TIMEOUT_S
+    while "recording" not in log.read_text():
+        if process.poll() is not None or time.monotonic() > deadline:
+            raise RuntimeError(f"logger did not start: {log.read_text()}")
+        time.sleep(0.05)
+
+
+def bench_zenoh(folder: pathlib.Path, count: int, rate: float | None) -> dict:
+    """Publish ``count`` messages (paced at ``rate``/s, or as fast as possible) to a logger process."""
+    port = free_port()
+    out, log = folder / "zenoh.mcap", folder / "logger.log"
+    env = {**os.environ, "PYTHONPATH": str(REPO_ROOT)}
+    with log.open("wb") as stdout:
+        logger = subprocess.Popen(
+            [sys.executable, "-m", "services.logger", "serve", "logger", "--out", str(out),
+             "--zenoh-port", str(port)],
+            cwd=REPO_ROOT, env=env, stdout=stdout, stderr=subprocess.STDOUT, start_new_session=True,
+        )
+    try:
+        _wait_ready(logger, log)
+        payloads = _payloads(count)
+        with zenoh.open(peer_config(port)) as session:
+            publisher = session.declare_publisher(TOPIC, congestion_control=zenoh.CongestionControl.BLOCK)
+            deadline = time.monotonic() + MATCH_TIMEOUT_S
+            while not publisher.matching_status.matching:
+                if time.monotonic() > deadline:
+                    raise RuntimeError("the logger never subscribed")
+                time.sleep(0.01)
+            start = time.perf_counter()
+            for k, data in enumerate(payloads):
+                if rate is not None:
+                    while time.perf_counter() - start < k / rate:
+                        pass
+                publisher.put(data)
+            publish_rate = count / (time.perf_counter() - start)
+            # Let the last messages arrive before stopping the logger.
+            time.sleep(1.0)
+        logger.send_signal(signal.SIGTERM)
+        logger.wait(timeout=STOP_TIMEOUT_S)
+    finally:
+        if logger.poll() is None:
+            os.killpg(logger.pid, signal.SIGKILL)
+            logger.wait()
+    reader = McapSessionReader(out)
+    times = [logged.log_time for logged in reader.messages()]
+    recorded = len(times)
+    span = (times[-1] - times[0]) / 1e9 if recorded > 1 else float("nan")
+    gaps = reader.recorded_gaps().get(TOPIC, {})
+    return {"messages": count, "recorded": recorded, "publish_rate": publish_rate,
+            "record_rate": recorded / span if span > 0 else float("nan"),
+            "missing": count - recorded, "gaps_seen_by_logger": gaps.get("missing", 0)}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--quick", action="store_true", help=f"{QUICK_MESSAGES} messages: a smoke test")
+    parser.add_argument("--messages", type=int, default=None)
+    parser.add_argument("--rate", type=float, default=None,
+                        help="pace the publisher at this many messages/s (default: as fast as it can)")
+    args = parser.parse_args(argv)
+    count = args.messages or (QUICK_MESSAGES if args.quick else FULL_MESSAGES)
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = pathlib.Path(tmp)
+        results = {"writer": bench_writer(folder, count), "zenoh": bench_zenoh(folder, count, args.rate)}
+    print(json.dumps(results, indent=2))
+    zenoh_result = results["zenoh"]
+    ok = (zenoh_result["missing"] == 0 and zenoh_result["gaps_seen_by_logger"] == 0
+          and min(results["writer"]["rate"], zenoh_result["record_rate"]) >= TARGET_RATE)
+    print(f"logger: {'meets' if ok else 'misses'} the target of {TARGET_RATE} messages/s without a gap")
+    return 0 if ok or args.quick else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
