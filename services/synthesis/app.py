@@ -11,7 +11,10 @@ import contextlib
 import json
 from collections.abc import AsyncIterator
 
-from fastapi import FastAPI
+from fastapi import FastAPI, Request
+from fastapi.exception_handlers import http_exception_handler
+from fastapi.responses import JSONResponse, Response
+from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from ._settings import ServiceSettings
@@ -86,6 +89,15 @@ class BodyLimit:
         await send({"type": "http.response.body", "body": body})
 
 
+async def _bad_body_is_422(request: Request, exc: StarletteHTTPException) -> Response:
+    # FastAPI answers 400 to a body it cannot decode (bytes that are not UTF-8 JSON); that is bad input
+    # like any other, so it gets the same 422 with the path of the offending part: the body.
+    if exc.status_code == 400 and request.method in ("POST", "PUT", "PATCH"):
+        return JSONResponse(status_code=422, content={"detail": [
+            {"loc": ["body"], "msg": f"the body is not valid UTF-8 JSON ({exc.detail})", "type": "json_invalid"}]})
+    return await http_exception_handler(request, exc)
+
+
 def create_app(settings: ServiceSettings | None = None) -> FastAPI:
     """The application for ``settings`` (default: from the environment)."""
     settings = settings or ServiceSettings.from_env()
@@ -109,4 +121,5 @@ def create_app(settings: ServiceSettings | None = None) -> FastAPI:
     app.include_router(health)
     app.include_router(v1)
     app.add_middleware(BodyLimit, limit=settings.max_body_bytes)
+    app.add_exception_handler(StarletteHTTPException, _bad_body_is_422)  # type: ignore[arg-type]
     return app

@@ -251,6 +251,8 @@ class JobManager:
                     )
         self._queue.put(None)
         self._drain.join(timeout=2)
+        self._queue.close()
+        self._queue.join_thread()
 
     # -------------------------------------------------------------- internals
     def _new_job(
