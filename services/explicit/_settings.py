@@ -50,6 +50,9 @@ class SolverSettings:
 #: Distance (scaled units) within which a region vertex counts as lying on a split hyperplane of the
 #: search tree; a region with vertices beyond it on both sides is settled by LP.
 TREE_VERTEX_TOL = 1e-9
+#: A region cut by a split hyperplane whose part on one side reaches less deep than this (scaled units)
+#: is settled by a Chebyshev LP; deeper parts have an interior point by construction and skip the LP.
+TREE_CLIP_LP_DEPTH = 1e-3
 #: Facet hyperplanes (unit normals, scaled units) whose coefficients agree to this are one split candidate.
 TREE_PLANE_TOL = 1e-9
 #: Slack of the feasible-set test in C exported in single precision (scaled units): float rounding of θ

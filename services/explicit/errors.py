@@ -24,7 +24,8 @@ class LimitExceeded(ExplicitMPCError):
         self.regions_found = regions_found
         super().__init__(
             f"{limit} limit of {value:g} exceeded after {regions_found} critical regions; "
-            f"raise {limit} or simplify the problem (shorter horizon, fewer constraints, smaller parameter box)"
+            f"raise {limit} or simplify the problem "
+            "(shorter horizon, fewer constraints, smaller parameter box)"
         )
 
 

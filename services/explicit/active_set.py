@@ -1,0 +1,119 @@
+"""The linear algebra of one candidate active set of the mp-QP.
+
+For an active set 𝒜 with linearly independent rows A_𝒜 (LICQ) the KKT conditions
+    H z + f + F θ + A_𝒜ᵀ λ = 0,      A_𝒜 z = b_𝒜 + B_𝒜 θ
+give, with M = A_𝒜 H⁻¹ A_𝒜ᵀ,
+    λ(θ) = −M⁻¹ (B_𝒜 + A_𝒜 H⁻¹ F) θ − M⁻¹ (b_𝒜 + A_𝒜 H⁻¹ f)  =  L θ + l,
+    z(θ) = −H⁻¹ (F + A_𝒜ᵀ L) θ − H⁻¹ (f + A_𝒜ᵀ l)            =  K θ + k,
+and the critical region is where the other rows stay feasible and the multipliers non-negative:
+    (A_𝒩 K − B_𝒩) θ ≤ b_𝒩 − A_𝒩 k,      −L θ ≤ l.
+The value function is J*(θ) = ½ zᵀ H z + (f + F θ)ᵀ z evaluated on z(θ).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+import scipy.optimize
+
+from ._settings import ACTIVE_TOL, LICQ_TOL
+from .problem import MPQP
+
+
+@dataclass(frozen=True)
+class ActiveSetLaw:
+    """Affine optimiser and multipliers of one active set, and the inequalities of its region.
+
+    ``rows_A θ ≤ rows_b`` lists the primal rows (one per inactive constraint, ``row_kind`` = 0)
+    then the dual rows (one per active constraint, ``row_kind`` = 1); ``row_index`` gives the
+    constraint each row belongs to.
+    """
+
+    active: tuple[int, ...]
+    K: np.ndarray
+    k: np.ndarray
+    L: np.ndarray
+    l: np.ndarray
+    rows_A: np.ndarray
+    rows_b: np.ndarray
+    row_kind: np.ndarray
+    row_index: np.ndarray
+
+
+class ActiveSetAlgebra:
+    """Factorisations of H shared by every active set of one (scaled) problem."""
+
+    def __init__(self, problem: MPQP) -> None:
+        self.problem = problem
+        self._chol = scipy.linalg.cho_factor(problem.H)
+        self.Hinv_A = scipy.linalg.cho_solve(self._chol, problem.A.T)  # H⁻¹ Aᵀ, (nz, m)
+        self.Hinv_f = scipy.linalg.cho_solve(self._chol, problem.f)
+        self.Hinv_F = scipy.linalg.cho_solve(self._chol, problem.F)
+
+    def independent(self, active: tuple[int, ...]) -> bool:
+        """LICQ: the active rows of A are linearly independent."""
+        if not active:
+            return True
+        if len(active) > self.problem.nz:
+            return False
+        s = np.linalg.svd(self.problem.A[list(active)], compute_uv=False)
+        return bool(s[-1] > LICQ_TOL * max(s[0], 1.0))
+
+    def law(self, active: tuple[int, ...]) -> ActiveSetLaw:
+        """Optimiser, multipliers and region inequalities of ``active`` (which must satisfy LICQ)."""
+        p = self.problem
+        idx = list(active)
+        inactive = np.setdiff1d(np.arange(p.m), idx)
+        if idx:
+            A_a = p.A[idx]
+            M = A_a @ self.Hinv_A[:, idx]
+            L = -np.linalg.solve(M, p.B[idx] + A_a @ self.Hinv_F)
+            l = -np.linalg.solve(M, p.b[idx] + A_a @ self.Hinv_f)
+            K = -self.Hinv_F - self.Hinv_A[:, idx] @ L
+            k = -self.Hinv_f - self.Hinv_A[:, idx] @ l
+        else:
+            L = np.zeros((0, p.ntheta))
+            l = np.zeros(0)
+            K = -self.Hinv_F
+            k = -self.Hinv_f
+        A_n = p.A[inactive]
+        rows_A = np.vstack([A_n @ K - p.B[inactive], -L])
+        rows_b = np.concatenate([p.b[inactive] - A_n @ k, l])
+        row_kind = np.concatenate([np.zeros(inactive.size, dtype=int), np.ones(len(idx), dtype=int)])
+        row_index = np.concatenate([inactive, np.array(idx, dtype=int)])
+        return ActiveSetLaw(tuple(idx), K, k, L, l, rows_A, rows_b, row_kind, row_index)
+
+    def value_function(self, law: ActiveSetLaw) -> tuple[np.ndarray, np.ndarray, float]:
+        """(Q_v, q_v, c_v) of J*(θ) = ½ θᵀ Q_v θ + q_vᵀ θ + c_v on the region of ``law``."""
+        p = self.problem
+        K, k = law.K, law.k
+        Q_v = K.T @ p.H @ K + K.T @ p.F + p.F.T @ K
+        q_v = K.T @ p.H @ k + K.T @ p.f + p.F.T @ k
+        c_v = float(0.5 * k @ p.H @ k + p.f @ k)
+        return 0.5 * (Q_v + Q_v.T), q_v, c_v
+
+    def identify(self, z: np.ndarray, theta: np.ndarray) -> tuple[int, ...]:
+        """A linearly independent optimal active set at θ from an (accurate) optimiser z.
+
+        Candidates are the rows with slack below a scaled ``ACTIVE_TOL``; non-negative multipliers
+        satisfying stationarity are found by NNLS, whose support is a linearly independent set
+        (Carathéodory), which is exactly what a critical region needs when LICQ fails at θ.
+        """
+        p = self.problem
+        slack = p.b + p.B @ theta - p.A @ z
+        scale = 1.0 + np.abs(p.b + p.B @ theta) + np.abs(p.A) @ np.abs(z)
+        candidates = np.flatnonzero(slack <= 1e3 * ACTIVE_TOL * scale)
+        if candidates.size == 0:
+            return ()
+        gradient = p.H @ z + p.f + p.F @ theta
+        multipliers, _ = scipy.optimize.nnls(p.A[candidates].T, -gradient)
+        support = candidates[multipliers > 1e-12 * max(1.0, np.abs(gradient).max())]
+        active = tuple(int(i) for i in np.sort(support))
+        while not self.independent(active):
+            # NNLS may keep a dependent column with a tiny weight; dropping the weakest restores LICQ.
+            weights = multipliers[np.searchsorted(candidates, active)]
+            active = tuple(a for j, a in enumerate(active) if j != int(np.argmin(weights)))
+        return active
+

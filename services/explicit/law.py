@@ -1,0 +1,239 @@
+"""The explicit law: critical regions, merged applied laws, the feasible set and the search tree."""
+
+from __future__ import annotations
+
+import pathlib
+from collections.abc import Sequence
+
+import numpy as np
+
+from ._settings import LAW_MERGE_TOL, MEMBERSHIP_TOL
+from .codegen import export_c
+from .plot import plot_partition
+from .problem import MPQP
+from .region import CriticalRegion
+from .tree import SearchTree, build_tree, point_evaluator
+
+#: Version of the law file written by :meth:`ExplicitLaw.to_dict`.
+LAW_FORMAT_VERSION = 1
+
+
+def merge_laws(K: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Group identical affine laws u = K_i θ + k_i (to ``LAW_MERGE_TOL`` relative).
+
+    Returns (K_laws, k_laws, law_of_region) with the laws in order of first appearance.
+    """
+    stacked = np.concatenate([K.reshape(K.shape[0], -1), k.reshape(k.shape[0], -1)], axis=1)
+    scale = max(1.0, float(np.abs(stacked).max(initial=0.0)))
+    law_of_region = np.empty(stacked.shape[0], dtype=int)
+    representatives: list[int] = []
+    for i, row in enumerate(stacked):
+        if representatives:
+            distance = np.abs(stacked[representatives] - row).max(axis=1)
+            j = int(np.argmin(distance))
+            if distance[j] <= LAW_MERGE_TOL * scale:
+                law_of_region[i] = j
+                continue
+        law_of_region[i] = len(representatives)
+        representatives.append(i)
+    return K[representatives], k[representatives], law_of_region
+
+
+def count_hyperplanes(regions: Sequence[CriticalRegion]) -> int:
+    """Distinct hyperplanes among the facets of the regions (a shared facet counts once)."""
+    rows = np.vstack([np.hstack([r.A_r, r.b_r[:, None]]) for r in regions])
+    rows = rows / np.linalg.norm(rows[:, :-1], axis=1, keepdims=True)
+    # A facet seen from its two sides appears with opposite signs; fix the sign of the first non-zero entry.
+    lead = np.argmax(np.abs(rows[:, :-1]) > 1e-12, axis=1)
+    rows *= np.sign(rows[np.arange(rows.shape[0]), lead])[:, None]
+    return int(np.unique(np.round(rows, 9), axis=0).shape[0])
+
+
+class ExplicitLaw:
+    """z*(θ) (or its selected outputs) as a piecewise-affine function over the feasible set 𝓕.
+
+    Use :func:`services.explicit.solve` to build one, or :meth:`from_dict` to load one.
+    ``regions`` holds the critical regions of the full optimiser; ``laws_K``, ``laws_k`` the distinct
+    applied laws u = K_j θ + k_j over the ``outputs``; 𝓕 = {θ : A_F θ ≤ b_F}, whose rows have unit norm
+    in the scaled parameter, so one tolerance (``MEMBERSHIP_TOL``) applies to every row.
+    """
+
+    def __init__(
+        self,
+        problem: MPQP,
+        regions: list[CriticalRegion],
+        outputs: tuple[int, ...],
+        laws_K: np.ndarray,
+        laws_k: np.ndarray,
+        law_of_region: np.ndarray,
+        A_F: np.ndarray,
+        b_F: np.ndarray,
+        tree: SearchTree,
+        seconds: float,
+    ) -> None:
+        self.problem = problem
+        self.regions = regions
+        self.outputs = outputs
+        self.laws_K = laws_K
+        self.laws_k = laws_k
+        self.law_of_region = law_of_region
+        self.A_F = A_F
+        self.b_F = b_F
+        self.tree = tree
+        self.seconds = seconds
+        self._point = point_evaluator(tree, laws_K, laws_k, A_F, b_F + MEMBERSHIP_TOL)
+
+    @classmethod
+    def from_regions(
+        cls,
+        problem: MPQP,
+        regions: list[CriticalRegion],
+        outputs: tuple[int, ...],
+        A_F: np.ndarray,
+        b_F: np.ndarray,
+        seconds: float,
+    ) -> ExplicitLaw:
+        """Merge the applied laws of ``regions`` and build the search tree over them."""
+        K = np.stack([r.K[list(outputs)] for r in regions])
+        k = np.stack([r.k[list(outputs)] for r in regions])
+        laws_K, laws_k, law_of_region = merge_laws(K, k)
+        tree = build_tree([r.A_r for r in regions], [r.b_r for r in regions], law_of_region, len(laws_K),
+                          centres=[r.center for r in regions])
+        return cls(problem, regions, outputs, laws_K, laws_k, law_of_region, A_F, b_F, tree, seconds)
+
+    # -- statistics ----------------------------------------------------------------------------
+    @property
+    def n_regions(self) -> int:
+        """Critical regions of the full optimiser z*(θ)."""
+        return len(self.regions)
+
+    @property
+    def n_laws(self) -> int:
+        """Distinct applied laws over ``outputs``."""
+        return len(self.laws_K)
+
+    @property
+    def depth(self) -> int:
+        """Depth of the binary search tree."""
+        return self.tree.depth
+
+    @property
+    def n_hyperplanes(self) -> int:
+        return count_hyperplanes(self.regions)
+
+    def stats(self) -> dict[str, float | int]:
+        return {
+            "n_regions": self.n_regions,
+            "n_laws": self.n_laws,
+            "n_hyperplanes": self.n_hyperplanes,
+            "depth": self.depth,
+            "tree_nodes": self.tree.n_nodes,
+            "tree_bytes": self.tree.nbytes,
+            "seconds": self.seconds,
+        }
+
+    # -- evaluation ----------------------------------------------------------------------------
+    def __call__(self, theta: Sequence[float] | np.ndarray) -> np.ndarray | None:
+        """The applied law at θ, or None when θ lies outside the feasible set 𝓕 (or is not finite)."""
+        point = theta.tolist() if isinstance(theta, np.ndarray) else [float(t) for t in theta]
+        if len(point) != self.problem.ntheta:
+            raise ValueError(f"theta must have {self.problem.ntheta} entries, got {len(point)}")
+        out = self._point(point)
+        return None if out is None else np.array(out)
+
+    def evaluate(self, thetas: np.ndarray) -> np.ndarray:
+        """(k, nθ) parameters → (k, n_outputs) applied laws, rows of NaN outside 𝓕."""
+        thetas = np.atleast_2d(np.asarray(thetas, dtype=float))
+        out = np.full((thetas.shape[0], len(self.outputs)), np.nan)
+        inside = np.all(thetas @ self.A_F.T <= self.b_F + MEMBERSHIP_TOL, axis=1)
+        if np.any(inside):
+            points = thetas[inside]
+            law = self.tree.locate_batch(points)
+            out[inside] = np.einsum("kij,kj->ki", self.laws_K[law], points) + self.laws_k[law]
+        return out
+
+    def locate_region(self, theta: np.ndarray) -> int | None:
+        """Index of a critical region containing θ (brute force, for tests and diagnostics)."""
+        for i, r in enumerate(self.regions):
+            if r.contains(theta, 1e-7):
+                return i
+        return None
+
+    # -- export --------------------------------------------------------------------------------
+    def export_c(self, folder: str | pathlib.Path, name: str = "controller",
+                 float_type: str = "double") -> tuple[pathlib.Path, pathlib.Path]:
+        """Write ``name.h`` and ``name.c`` (C99, no dynamic memory); returns their paths."""
+        return export_c(folder, name, self.tree, self.laws_K, self.laws_k, self.A_F, self.b_F,
+                        float_type=float_type)
+
+    def plot(self, path: str | pathlib.Path, dims: tuple[int, int] = (0, 1),
+             fixed: Sequence[float] | None = None, output: int = 0) -> pathlib.Path:
+        """PNG of the partition over a 2-D slice of θ and of the applied output over it."""
+        return plot_partition(
+            path,
+            [r.A_r for r in self.regions],
+            [r.b_r for r in self.regions],
+            self.law_of_region,
+            self.laws_K,
+            self.laws_k,
+            dims=dims,
+            fixed=fixed,
+            output=output,
+        )
+
+    def to_dict(self) -> dict:
+        """The law file: plain JSON types only (schema in schemas/artefact/law.schema.json)."""
+        p = self.problem
+        return {
+            "format_version": LAW_FORMAT_VERSION,
+            "problem": {
+                "H": p.H.tolist(), "f": p.f.tolist(), "F": p.F.tolist(),
+                "A": p.A.tolist(), "b": p.b.tolist(), "B": p.B.tolist(),
+                "theta_min": p.theta_min.tolist(), "theta_max": p.theta_max.tolist(),
+                "A_theta": p.A_theta.tolist(), "b_theta": p.b_theta.tolist(),
+            },
+            "outputs": list(self.outputs),
+            "feasible_set": {"A": self.A_F.tolist(), "b": self.b_F.tolist()},
+            "laws": [{"K": K.tolist(), "k": k.tolist()}
+                     for K, k in zip(self.laws_K, self.laws_k, strict=True)],
+            "regions": [
+                {
+                    "A": r.A_r.tolist(), "b": r.b_r.tolist(), "active_set": list(r.active_set),
+                    "K": r.K.tolist(), "k": r.k.tolist(), "L": r.L.tolist(), "l": r.l.tolist(),
+                    "Q_v": r.Q_v.tolist(), "q_v": r.q_v.tolist(), "c_v": r.c_v,
+                    "center": r.center.tolist(), "radius": r.radius, "law": int(j),
+                }
+                for r, j in zip(self.regions, self.law_of_region, strict=True)
+            ],
+            "tree": self.tree.to_dict(),
+            "seconds": self.seconds,
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict) -> ExplicitLaw:
+        """Inverse of :meth:`to_dict`."""
+        if data.get("format_version") != LAW_FORMAT_VERSION:
+            raise ValueError(f"unsupported law format version {data.get('format_version')!r}")
+        pd = data["problem"]
+        problem = MPQP(
+            pd["H"], pd["f"], pd["F"], pd["A"], pd["b"], pd["B"], pd["theta_min"], pd["theta_max"],
+            pd["A_theta"] if pd["A_theta"] else None, pd["b_theta"] if pd["A_theta"] else None,
+        )
+        n = problem.ntheta
+        regions = [
+            CriticalRegion(
+                np.array(r["A"], dtype=float).reshape(-1, n), np.array(r["b"], dtype=float),
+                tuple(r["active_set"]), np.array(r["K"]), np.array(r["k"]),
+                np.array(r["L"], dtype=float).reshape(-1, n), np.array(r["l"], dtype=float),
+                np.array(r["Q_v"]), np.array(r["q_v"]), float(r["c_v"]), np.array(r["center"]),
+                float(r["radius"]),
+            )
+            for r in data["regions"]
+        ]
+        law_of_region = np.array([r["law"] for r in data["regions"]], dtype=int)
+        laws_K = np.array([law["K"] for law in data["laws"]], dtype=float)
+        laws_k = np.array([law["k"] for law in data["laws"]], dtype=float)
+        F = data["feasible_set"]
+        return cls(problem, regions, tuple(data["outputs"]), laws_K, laws_k, law_of_region,
+                   np.array(F["A"], dtype=float).reshape(-1, n), np.array(F["b"], dtype=float),
+                   SearchTree.from_dict(data["tree"]), float(data["seconds"]))

@@ -1,0 +1,167 @@
+"""H-polytopes {θ : A θ ≤ b}: normalisation, Chebyshev centre, facets and redundancy, by LP (HiGHS)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import linprog
+
+from ._settings import RADIUS_TOL, REDUNDANCY_TOL
+
+#: Upper bound on the Chebyshev radius in the LPs, which keeps them bounded for unbounded sets.
+_RADIUS_CAP = 10.0
+#: Rows with a smaller norm are constant: 0 ≤ b.
+_ZERO_ROW = 1e-12
+
+
+def normalise(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Rows scaled to unit norm; constant rows (0 ≤ b) removed.
+
+    Returns (A, b, consistent), where ``consistent`` is False when a constant row reads 0 ≤ b < 0.
+    """
+    norms = np.linalg.norm(A, axis=1)
+    constant = norms < _ZERO_ROW
+    consistent = bool(np.all(b[constant] >= -REDUNDANCY_TOL))
+    keep = ~constant
+    return A[keep] / norms[keep, None], b[keep] / norms[keep], consistent
+
+
+def unique_rows(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Indices of the rows of a normalised system that remain once exact duplicates are dropped.
+
+    Of parallel rows with the same normal the tightest is kept.
+    """
+    if A.shape[0] == 0:
+        return np.zeros(0, dtype=int)
+    order = np.argsort(b, kind="stable")
+    _, first = np.unique(np.round(A[order], 12), axis=0, return_index=True)
+    return np.sort(order[first])
+
+
+def chebyshev(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray | None, float]:
+    """Centre and radius of the largest ball in {θ : A θ ≤ b} (rows of unit norm).
+
+    Returns (None, -inf) when the set is empty. The radius is capped at ``_RADIUS_CAP``.
+    """
+    n = A.shape[1]
+    cost = np.zeros(n + 1)
+    cost[-1] = -1.0
+    result = linprog(
+        cost,
+        A_ub=np.hstack([A, np.ones((A.shape[0], 1))]),
+        b_ub=b,
+        bounds=[(None, None)] * n + [(None, _RADIUS_CAP)],
+        method="highs",
+    )
+    if result.status != 0:
+        return None, -np.inf
+    return result.x[:n], float(result.x[-1])
+
+
+@dataclass(frozen=True)
+class Facet:
+    """An (nθ−1)-dimensional face of a polytope: its row index, a relative-interior point and its radius."""
+
+    row: int
+    point: np.ndarray
+    radius: float
+
+
+def facets(A: np.ndarray, b: np.ndarray, candidates: np.ndarray | None = None) -> list[Facet]:
+    """The facets of {θ : A θ ≤ b} (unit-norm rows, full-dimensional set) among ``candidates``.
+
+    Row i is a facet when the Chebyshev ball of the face {A θ ≤ b, a_iᵀ θ = b_i}, measured within the
+    hyperplane, has a radius above ``RADIUS_TOL``; every other row is redundant. The facet's centre is
+    the point from which the exploration steps across.
+    """
+    n = A.shape[1]
+    rows = range(A.shape[0]) if candidates is None else candidates
+    found: list[Facet] = []
+    cost = np.zeros(n + 1)
+    cost[-1] = -1.0
+    for i in rows:
+        a_i = A[i]
+        # Distance within the hyperplane a_iᵀθ = b_i to the hyperplane of row j is governed by the
+        # component of a_j orthogonal to a_i.
+        projected = A - np.outer(A @ a_i, a_i)
+        widths = np.linalg.norm(projected, axis=1)
+        others = np.ones(A.shape[0], dtype=bool)
+        others[i] = False
+        result = linprog(
+            cost,
+            A_ub=np.hstack([A[others], widths[others, None]]),
+            b_ub=b[others],
+            A_eq=np.hstack([a_i, 0.0])[None, :],
+            b_eq=[b[i]],
+            bounds=[(None, None)] * n + [(None, _RADIUS_CAP)],
+            method="highs",
+        )
+        if result.status == 0 and result.x[-1] > RADIUS_TOL:
+            found.append(Facet(int(i), result.x[:n], float(result.x[-1])))
+    return found
+
+
+def facets_by_duality(A: np.ndarray, b: np.ndarray, center: np.ndarray) -> list[Facet] | None:
+    """The facets of a bounded polytope from one convex hull of its polar dual, without LPs.
+
+    With the interior point c, row i reads a_iᵀ(θ − c) ≤ β_i, β_i > 0. Its dual point is a_i / β_i; the
+    rows that are facets are exactly the dual points that are vertices of their convex hull, and each
+    facet of that hull is a vertex v = c − n/o of the polytope (n, o the hull facet's normal and offset).
+    The mean of the vertices on a facet lies in the facet's relative interior.
+    Returns None when qhull cannot decide (degenerate input); callers fall back to :func:`facets`.
+    """
+    from scipy.spatial import ConvexHull, QhullError
+
+    beta = b - A @ center
+    if np.any(beta <= 0):
+        return None
+    dual = A / beta[:, None]
+    try:
+        hull = ConvexHull(dual)
+    except (QhullError, ValueError):
+        return None
+    offsets = hull.equations[:, -1]
+    if np.any(offsets >= 0):
+        return None
+    vertices = center - hull.equations[:, :-1] / offsets[:, None]
+    # Sum, for every dual vertex (row), the primal vertices of the hull facets that contain it.
+    n_rows = A.shape[0]
+    sums = np.zeros((n_rows, A.shape[1]))
+    counts = np.zeros(n_rows)
+    rows_of = hull.simplices.reshape(-1)
+    np.add.at(sums, rows_of, np.repeat(vertices, hull.simplices.shape[1], axis=0))
+    np.add.at(counts, rows_of, 1.0)
+    found: list[Facet] = []
+    for i in hull.vertices:
+        point = sums[i] / counts[i]
+        slack = b - A @ point
+        slack[i] = np.inf
+        found.append(Facet(int(i), point, float(slack.min())))
+    return found
+
+
+def analytic_center(A: np.ndarray, b: np.ndarray, start: np.ndarray, iterations: int = 5) -> np.ndarray:
+    """A point near the analytic centre of {θ : Aθ ≤ b}, by damped Newton steps from a strict interior point.
+
+    It only needs to sit well inside the polytope (for the polar-dual hull), not to be the exact centre.
+    """
+    theta = start.copy()
+    for _ in range(iterations):
+        slack = b - A @ theta
+        inv = 1.0 / slack
+        gradient = A.T @ inv
+        hessian = (A * (inv * inv)[:, None]).T @ A
+        try:
+            step = -np.linalg.solve(hessian, gradient)
+        except np.linalg.LinAlgError:
+            break
+        decrease = A @ step
+        positive = decrease > 0
+        t = 1.0
+        if np.any(positive):
+            t = min(1.0, 0.9 * float(np.min(slack[positive] / decrease[positive])))
+        theta = theta + t * step
+        if -gradient @ step < 1e-6:
+            break
+    return theta

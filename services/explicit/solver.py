@@ -1,0 +1,355 @@
+"""Exact mp-QP solution by exploring the critical regions across their facets.
+
+The exploration works in the scaled parameter s ∈ [−1, 1]^nθ (``MPQP.scaled``). It starts from a
+point of the feasible parameter set, takes the optimal active set there, and builds its critical
+region (``active_set``). From the centre of every facet it steps a little across: the region on the
+other side is found combinatorially first (the active set plus or minus the constraint that defines
+the facet, exact under LICQ and strict complementarity), and otherwise by solving the QP at the
+stepped point and reading off a linearly independent optimal active set (``ActiveSetAlgebra.identify``),
+which handles LICQ failures and weakly active constraints. A step that lands outside the parameter
+set, or where the QP is infeasible, marks a facet of the feasible set 𝓕. A final sampling pass seeds
+the exploration again from any feasible point not yet covered, so the partition has no holes.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import linprog
+
+from . import polytope
+from ._settings import FACET_STEP, MEMBERSHIP_TOL, RADIUS_TOL, SolverSettings
+from .active_set import ActiveSetAlgebra, ActiveSetLaw
+from .errors import InfeasibleProblemError, InvalidProblemError, RegionLimitExceeded, TimeLimitExceeded
+from .law import ExplicitLaw
+from .online import PointSolver
+from .problem import MPQP
+from .region import CriticalRegion
+
+#: Progress callback: (regions found, facets still queued).
+ProgressCallback = Callable[[int, int], None]
+
+#: Steps tried across a facet, in scaled units, shrinking until the neighbour touches the facet.
+_STEPS = (FACET_STEP, FACET_STEP / 10, FACET_STEP / 100)
+#: A neighbour "touches" the facet when the facet point violates none of its rows by more than this.
+_TOUCH_TOL = 1e-6
+#: Random points per parameter dimension in the final coverage pass.
+_COVERAGE_SAMPLES_PER_DIM = 400
+#: Perturbed tries from a point whose identified active set gives a lower-dimensional region.
+_PERTURB_TRIES = 5
+
+
+class _RowStore:
+    """The rows of every region found so far, in buffers that grow geometrically (amortised O(1) append)."""
+
+    def __init__(self, ntheta: int) -> None:
+        self._A = np.empty((256, ntheta))
+        self._b = np.empty(256)
+        self._owner = np.empty(256, dtype=int)
+        self._size = 0
+
+    def append(self, A: np.ndarray, b: np.ndarray, owner: int) -> None:
+        end = self._size + b.size
+        if end > self._b.size:
+            capacity = max(2 * self._b.size, end)
+            self._A = np.resize(self._A, (capacity, self._A.shape[1]))
+            self._b = np.resize(self._b, capacity)
+            self._owner = np.resize(self._owner, capacity)
+        self._A[self._size:end] = A
+        self._b[self._size:end] = b
+        self._owner[self._size:end] = owner
+        self._size = end
+
+    def view(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        n = self._size
+        return self._A[:n], self._b[:n], self._owner[:n]
+
+
+@dataclass
+class _Region:
+    law: ActiveSetLaw
+    A: np.ndarray  # irredundant, unit-norm rows (scaled units)
+    b: np.ndarray
+    kind: np.ndarray  # 0 primal row, 1 dual row, 2 parameter-set row
+    index: np.ndarray  # the constraint (or parameter row) each row comes from
+    center: np.ndarray
+    radius: float
+
+
+class _Explorer:
+    def __init__(self, problem: MPQP, settings: SolverSettings, progress: ProgressCallback | None) -> None:
+        self.problem = problem
+        self.settings = settings
+        self.progress = progress
+        self.algebra = ActiveSetAlgebra(problem)
+        self.point_solver = PointSolver(problem)
+        P, p = problem.parameter_constraints()
+        self.P, self.p, _ = polytope.normalise(P, p)
+        self.regions: list[_Region] = []
+        self.seen: set[tuple[int, ...]] = set()
+        self.queue: deque[tuple[int, int]] = deque()  # (region, row of that region)
+        self.boundary: list[tuple[np.ndarray, float]] = []
+        self.started = time.perf_counter()
+        self.rows = _RowStore(problem.ntheta)
+        self.region_of_active: dict[tuple[int, ...], int] = {}
+        self.rng = np.random.default_rng(0)
+        self._facet_points: dict[int, list[np.ndarray]] = {}
+
+    # -- limits and progress -------------------------------------------------------------------
+    def _check_limits(self) -> None:
+        if len(self.regions) > self.settings.max_regions:
+            raise RegionLimitExceeded(self.settings.max_regions, len(self.regions))
+        if time.perf_counter() - self.started > self.settings.time_limit:
+            raise TimeLimitExceeded(self.settings.time_limit, len(self.regions))
+
+    def _report(self) -> None:
+        if self.progress is not None and len(self.regions) % self.settings.progress_every == 0:
+            self.progress(len(self.regions), len(self.queue))
+
+    # -- point location among the regions found so far ----------------------------------------
+    def _locate(self, s: np.ndarray, tol: float = MEMBERSHIP_TOL) -> int | None:
+        if not self.regions:
+            return None
+        A, b, owner = self.rows.view()
+        violated = np.bincount(owner, weights=(A @ s > b + tol), minlength=len(self.regions))
+        inside = np.flatnonzero(violated == 0)
+        return int(inside[0]) if inside.size else None
+
+    def _in_parameter_set(self, s: np.ndarray) -> bool:
+        return bool(np.all(self.P @ s <= self.p + MEMBERSHIP_TOL))
+
+    # -- regions ------------------------------------------------------------------------------
+    def _build(self, active: tuple[int, ...], interior: np.ndarray | None = None,
+               law: ActiveSetLaw | None = None) -> int | None:
+        """Build and queue the region of ``active``; its index, or None when lower-dimensional.
+
+        ``interior``, a point known to lie in the region, spares the Chebyshev LP when it is
+        already farther than ``RADIUS_TOL`` from every row.
+        """
+        if active in self.seen:
+            return None
+        self.seen.add(active)
+        law = law or self.algebra.law(active)
+        A = np.vstack([law.rows_A, self.P])
+        b = np.concatenate([law.rows_b, self.p])
+        kind = np.concatenate([law.row_kind, np.full(self.p.size, 2)])
+        index = np.concatenate([law.row_index, np.arange(self.p.size)])
+        norms = np.linalg.norm(A, axis=1)
+        constant = norms < 1e-12
+        if np.any(b[constant] < -MEMBERSHIP_TOL):
+            return None
+        keep = ~constant
+        A, b, kind, index = A[keep] / norms[keep, None], b[keep] / norms[keep], kind[keep], index[keep]
+        unique = polytope.unique_rows(A, b)
+        A, b, kind, index = A[unique], b[unique], kind[unique], index[unique]
+        if interior is not None and np.min(b - A @ interior) > RADIUS_TOL:
+            center = polytope.analytic_center(A, b, interior)
+            radius = float(np.min(b - A @ center))
+        else:
+            center, radius = polytope.chebyshev(A, b)
+            if center is None or radius < RADIUS_TOL:
+                return None
+        # Rows that the parameter box alone implies cannot be facets; skipping them saves LPs.
+        box_max = np.abs(A).sum(axis=1)
+        candidates = np.flatnonzero((box_max > b - 1e-12) | (kind == 2))
+        found = polytope.facets_by_duality(A[candidates], b[candidates], center)
+        if found is None:
+            found = polytope.facets(A[candidates], b[candidates])
+        found = [polytope.Facet(int(candidates[f.row]), f.point, f.radius) for f in found]
+        rows = np.array([f.row for f in found], dtype=int)
+        region = _Region(law, A[rows], b[rows], kind[rows], index[rows], center, radius)
+        self.regions.append(region)
+        number = len(self.regions) - 1
+        self.rows.append(region.A, region.b, number)
+        self.region_of_active[active] = number
+        self._facet_points[number] = [f.point for f in found]
+        for j in range(rows.size):
+            self.queue.append((number, j))
+        self._check_limits()
+        self._report()
+        return number
+
+    def _region_at(self, s: np.ndarray, guess: tuple[int, ...] | None) -> int | None:
+        """The region containing s, built if new; None when s is infeasible."""
+        if guess is not None:
+            known = self.region_of_active.get(guess)
+            if known is not None and self._contains(known, s):
+                return known
+            if guess not in self.seen and self.algebra.independent(guess):
+                law = self.algebra.law(guess)
+                if np.all(law.rows_A @ s <= law.rows_b + MEMBERSHIP_TOL):
+                    built = self._build(guess, interior=s, law=law)
+                    if built is not None and self._contains(built, s):
+                        return built
+        known = self._locate(s)
+        if known is not None:
+            return known
+        for attempt in range(_PERTURB_TRIES):
+            point = s if attempt == 0 else s + self.rng.uniform(-1, 1, s.size) * RADIUS_TOL * 10
+            z = self.point_solver(point)
+            if z is None:
+                return None
+            active = self.algebra.identify(z, point)
+            built = self._build(active, interior=point)
+            if built is None:
+                built = self.region_of_active.get(active)
+            if built is not None and self._contains(built, s, tol=1e3 * RADIUS_TOL):
+                return built
+            known = self._locate(s, tol=1e3 * RADIUS_TOL)
+            if known is not None:
+                return known
+        return None
+
+    def _contains(self, number: int, s: np.ndarray, tol: float = MEMBERSHIP_TOL) -> bool:
+        r = self.regions[number]
+        return bool(np.all(r.A @ s <= r.b + tol))
+
+    # -- exploration --------------------------------------------------------------------------
+    def _cross(self, number: int, row: int) -> None:
+        region = self.regions[number]
+        normal = region.A[row]
+        point = self._facet_points[number][row]
+        kind, index = int(region.kind[row]), int(region.index[row])
+        if kind == 2:
+            self.boundary.append((normal, float(region.b[row])))
+            return
+        active = set(region.law.active)
+        guess = tuple(sorted(active | {index})) if kind == 0 else tuple(sorted(active - {index}))
+        for step in _STEPS:
+            s = point + step * normal
+            if not self._in_parameter_set(s):
+                self.boundary.append((normal, float(region.b[row])))
+                return
+            neighbour = self._region_at(s, guess)
+            if neighbour is None:
+                if self.point_solver(s) is None:
+                    self.boundary.append((normal, float(region.b[row])))
+                return
+            if self._contains(neighbour, point, tol=_TOUCH_TOL):
+                return
+        # The neighbour found at the smallest step does not reach the facet: a sliver thinner than
+        # the step lies between. The coverage pass below finds it from sampled points.
+
+    def _seed(self, s: np.ndarray) -> bool:
+        """Start (or restart) the exploration from a point; False when s is infeasible."""
+        return self._region_at(s, None) is not None
+
+    def run(self) -> list[_Region]:
+        start = self._initial_point()
+        if not self._seed(start):
+            for _ in range(_PERTURB_TRIES * 4):
+                if self._seed(np.clip(start + self.rng.uniform(-0.1, 0.1, start.size), -1, 1)):
+                    break
+            else:
+                raise InfeasibleProblemError(
+                    "could not find a full-dimensional critical region: the feasible parameter set "
+                    "may have an empty interior"
+                )
+        self._drain()
+        self._cover()
+        if self.progress is not None:
+            self.progress(len(self.regions), 0)
+        return self.regions
+
+    def _drain(self) -> None:
+        while self.queue:
+            number, row = self.queue.popleft()
+            self._cross(number, row)
+            self._check_limits()
+
+    def _cover(self) -> None:
+        """Seed the exploration from sampled feasible points that no region contains yet."""
+        n = self.problem.ntheta
+        samples = self.rng.uniform(-1, 1, (_COVERAGE_SAMPLES_PER_DIM * n, n))
+        A_f, b_f = self.feasible_set()
+        samples = samples[np.all(samples @ A_f.T <= b_f - MEMBERSHIP_TOL, axis=1)]
+        for s in samples:
+            if self._locate(s, tol=0.0) is None and self._seed(s):
+                self._drain()
+
+    def _initial_point(self) -> np.ndarray:
+        """A parameter, as deep inside the feasible set as an LP over (z, s, t) can put it."""
+        p = self.problem
+        n, m = p.nz, p.m
+        cost = np.zeros(n + p.ntheta + 1)
+        cost[-1] = -1.0
+        A_ub = np.vstack([
+            np.hstack([p.A, -p.B, np.ones((m, 1))]),
+            np.hstack([np.zeros((self.P.shape[0], n)), self.P, np.ones((self.P.shape[0], 1))]),
+        ])
+        b_ub = np.concatenate([p.b, self.p])
+        result = linprog(cost, A_ub=A_ub, b_ub=b_ub, bounds=[(None, None)] * (n + p.ntheta) + [(None, 1.0)],
+                         method="highs")
+        if result.status != 0 or result.x[-1] < -MEMBERSHIP_TOL:
+            raise InfeasibleProblemError(
+                "no parameter in the parameter set admits a feasible z: check b, B and the parameter box"
+            )
+        return result.x[n:n + p.ntheta]
+
+    def feasible_set(self) -> tuple[np.ndarray, np.ndarray]:
+        """𝓕 = {s : A_𝓕 s ≤ b_𝓕}: the parameter set and the boundary facets found so far, deduplicated."""
+        A = np.vstack([self.P] + [a[None, :] for a, _ in self.boundary])
+        b = np.concatenate([self.p, np.array([c for _, c in self.boundary])])
+        keep = polytope.unique_rows(A, b)
+        return A[keep], b[keep]
+
+
+def solve(
+    problem: MPQP,
+    outputs: Sequence[int] | None = None,
+    settings: SolverSettings | None = None,
+    progress: ProgressCallback | None = None,
+) -> ExplicitLaw:
+    """The exact explicit solution z*(θ) of ``problem`` over its feasible parameter set.
+
+    Parameters
+    ----------
+    problem: the mp-QP.
+    outputs: indices of z that the law applies (for an MPC, the first input); regions whose applied
+        law coincides merge in the search tree. Default: all of z.
+    settings: limits (``max_regions``, ``time_limit``) and the progress period.
+    progress: called with (regions found, facets queued) during the exploration.
+
+    Raises
+    ------
+    InvalidProblemError, InfeasibleProblemError, RegionLimitExceeded, TimeLimitExceeded
+    """
+    settings = settings or SolverSettings()
+    selected = tuple(range(problem.nz)) if outputs is None else tuple(int(i) for i in outputs)
+    if not selected or any(not 0 <= i < problem.nz for i in selected):
+        raise InvalidProblemError(f"outputs must be indices in [0, {problem.nz}), got {list(selected)}")
+    scaled, c, d = problem.scaled()
+    explorer = _Explorer(scaled, settings, progress)
+    found = explorer.run()
+    A_f, b_f = explorer.feasible_set()
+    regions = [_to_theta_units(r, explorer.algebra, c, d) for r in found]
+    F_A, F_b = _rows_to_theta(A_f, b_f, c, d)
+    return ExplicitLaw.from_regions(problem, regions, selected, F_A, F_b,
+                                    seconds=time.perf_counter() - explorer.started)
+
+
+def _rows_to_theta(
+    A: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Rows A s ≤ b in scaled s = (θ − c)/d, rewritten in θ (each row keeps unit norm in s)."""
+    A_t = A / d
+    return A_t, b + A_t @ c
+
+
+def _to_theta_units(r: _Region, algebra: ActiveSetAlgebra, c: np.ndarray, d: np.ndarray) -> CriticalRegion:
+    A_r, b_r = _rows_to_theta(r.A, r.b, c, d)
+    law = r.law
+    K = law.K / d
+    k = law.k - K @ c
+    L = law.L / d
+    l = law.l - L @ c
+    Q_s, q_s, c_s = algebra.value_function(law)
+    D_inv = np.diag(1.0 / d)
+    Q_v = D_inv @ Q_s @ D_inv
+    q_v = D_inv @ q_s - Q_v @ c
+    c_v = c_s - q_s @ (c / d) + 0.5 * (c / d) @ Q_s @ (c / d)
+    return CriticalRegion(A_r, b_r, law.active, K, k, L, l, Q_v, q_v, float(c_v), c + d * r.center, r.radius)
