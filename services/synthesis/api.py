@@ -11,6 +11,7 @@ from typing import Annotated
 from fastapi import APIRouter, Depends, HTTPException, Path, Request, Response, status
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import StreamingResponse
+from starlette.concurrency import run_in_threadpool
 
 from ._settings import MANIFEST_FILE, NAME_PATTERN, SSE_MAX_SECONDS, SSE_POLL_SECONDS
 from .deps import get_jobs, get_store, require_read, require_write
@@ -211,9 +212,12 @@ def get_controller(name: Name, store: Store) -> ControllerSummary:
     dependencies=[Depends(require_read)],
     responses={**_401, **_404, **_409},
 )
-def get_manifest(name: Name, version: Version, store: Store) -> Response:
+async def get_manifest(name: Name, version: Version, store: Store) -> Response:
     """The verified manifest; ``latest`` is the highest version."""
-    manifest = _store_call(lambda: store.manifest(name, version))
+    # Served from the event loop when already verified (a few stats); hashing goes to a thread.
+    manifest = store.verified_manifest(name, version)
+    if manifest is None:
+        manifest = await run_in_threadpool(_store_call, lambda: store.manifest(name, version))
     # The manifest was verified against its hashes; send it as stored rather than re-serialised.
     return Response(json.dumps(manifest, sort_keys=True).encode(), media_type="application/json")
 

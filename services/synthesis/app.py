@@ -93,8 +93,18 @@ async def _bad_body_is_422(request: Request, exc: StarletteHTTPException) -> Res
     # FastAPI answers 400 to a body it cannot decode (bytes that are not UTF-8 JSON); that is bad input
     # like any other, so it gets the same 422 with the path of the offending part: the body.
     if exc.status_code == 400 and request.method in ("POST", "PUT", "PATCH"):
-        return JSONResponse(status_code=422, content={"detail": [
-            {"loc": ["body"], "msg": f"the body is not valid UTF-8 JSON ({exc.detail})", "type": "json_invalid"}]})
+        return JSONResponse(
+            status_code=422,
+            content={
+                "detail": [
+                    {
+                        "loc": ["body"],
+                        "msg": f"the body is not valid UTF-8 JSON ({exc.detail})",
+                        "type": "json_invalid",
+                    }
+                ]
+            },
+        )
     return await http_exception_handler(request, exc)
 
 

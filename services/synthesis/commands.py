@@ -267,5 +267,5 @@ def _serve(args: argparse.Namespace) -> int:
 
     settings = ServiceSettings.from_env(store=args.store, workers=args.workers)
     print(f"synthesis service on http://{args.host}:{args.port}, store {settings.store}", file=sys.stderr)
-    uvicorn.run(create_app(settings), host=args.host, port=args.port, log_level="warning")
+    uvicorn.run(create_app(settings), host=args.host, port=args.port, log_level="warning", access_log=False)
     return 0

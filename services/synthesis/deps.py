@@ -1,4 +1,8 @@
-"""FastAPI dependencies: settings, store, jobs and the bearer-token checks (no module globals)."""
+"""FastAPI dependencies: settings, store, jobs and the bearer-token checks (no module globals).
+
+They are ``async`` because they only read ``app.state``: a sync dependency would cost a thread-pool
+hop per request, which is most of the latency of a manifest GET.
+"""
 
 from __future__ import annotations
 
@@ -15,15 +19,15 @@ from .store import ArtefactStore
 _bearer = HTTPBearer(auto_error=False, description="Required when the service has EMPC_API_TOKEN set.")
 
 
-def get_settings(request: Request) -> ServiceSettings:
+async def get_settings(request: Request) -> ServiceSettings:
     return request.app.state.settings
 
 
-def get_store(request: Request) -> ArtefactStore:
+async def get_store(request: Request) -> ArtefactStore:
     return request.app.state.store
 
 
-def get_jobs(request: Request) -> JobManager:
+async def get_jobs(request: Request) -> JobManager:
     return request.app.state.jobs
 
 
@@ -40,7 +44,7 @@ def _check(token: str | None, credentials: HTTPAuthorizationCredentials | None) 
         )
 
 
-def require_write(
+async def require_write(
     settings: Annotated[ServiceSettings, Depends(get_settings)],
     credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
 ) -> None:
@@ -48,7 +52,7 @@ def require_write(
     _check(settings.api_token, credentials)
 
 
-def require_read(
+async def require_read(
     settings: Annotated[ServiceSettings, Depends(get_settings)],
     credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
 ) -> None:

@@ -214,14 +214,26 @@ class ArtefactStore:
             keys.append((st.st_size, st.st_mtime_ns))
         return tuple(keys)
 
-    def manifest(self, name: str, version: int | str) -> dict[str, Any]:
-        """The verified manifest of one version (every file hashed the first time, then re-statted)."""
-        folder = self._folder(name, self.resolve(name, version))
+    def verified_manifest(self, name: str, version: int | str) -> dict[str, Any] | None:
+        """The manifest if this store verified the version before and no file changed since, else None.
+
+        Costs a few ``stat`` calls, no hashing: cheap enough for the event loop.
+        """
+        try:
+            folder = self._folder(name, self.resolve(name, version))
+        except StoreError:
+            return None
         cached = self._verified.get(folder)
         if cached is not None and cached[0] and cached[0] == self._stat_key(folder, cached[1]):
             return cached[1]
-        loaded = self.load(name, int(folder.name))
-        return loaded.manifest
+        return None
+
+    def manifest(self, name: str, version: int | str) -> dict[str, Any]:
+        """The verified manifest of one version (every file hashed the first time, then re-statted)."""
+        cached = self.verified_manifest(name, version)
+        if cached is not None:
+            return cached
+        return self.load(name, self.resolve(name, version)).manifest
 
     def read_file(self, name: str, version: int | str, file: str) -> bytes:
         """One verified file of a version (the manifest itself included)."""

@@ -1,4 +1,4 @@
-"""Test mp-QPs as synthesis requests: a condensed MPC of a double integrator, sized by its horizon."""
+"""Test mp-QPs as synthesis requests: a condensed MPC of a chain of integrators, sized by its horizon."""
 
 from __future__ import annotations
 
@@ -15,11 +15,15 @@ def double_integrator_request(
     x_max: float = 10.0,
     r_weight: float = 0.1,
     time_limit: float = 300.0,
+    order: int = 2,
 ) -> dict[str, Any]:
-    """min Σ x'x + r u'u over ``horizon`` steps, |u| ≤ u_max, |x| ≤ x_max; θ = x(0) ∈ [-x_max, x_max]²."""
-    A = np.array([[1.0, 1.0], [0.0, 1.0]])
-    B = np.array([[0.5], [1.0]])
-    n, N = 2, horizon
+    """min Σ x'x + r u'u over ``horizon`` steps, |u| ≤ u_max, |x| ≤ x_max; θ = x(0) ∈ [-x_max, x_max]ⁿ.
+
+    ``order`` = 2 is the double integrator; 3 a triple integrator, whose partition is far larger.
+    """
+    n, N = order, horizon
+    A = np.triu(np.ones((n, n)))
+    B = np.array([[1.0 / (n - i)] for i in range(n)])
     # X = Sx x0 + Su U
     Sx = np.vstack([np.linalg.matrix_power(A, k + 1) for k in range(N)])
     Su = np.zeros((n * N, N))
@@ -41,10 +45,10 @@ def double_integrator_request(
             "A": G.tolist(),
             "b": w.tolist(),
             "B": E.tolist(),
-            "theta_min": [-x_max, -x_max],
-            "theta_max": [x_max, x_max],
+            "theta_min": [-x_max] * n,
+            "theta_max": [x_max] * n,
             "outputs": [0],
-            "parameter_names": ["x1", "x2"],
+            "parameter_names": [f"x{i + 1}" for i in range(n)],
             "limits": {"time_limit": time_limit},
         },
     }

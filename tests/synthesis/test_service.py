@@ -36,8 +36,8 @@ def test_a_restart_reports_interrupted_jobs_as_failed(start_server, tmp_path):
     store = tmp_path / "store"
     first = start_server(store=store)
     with first.client() as client:
-        running = client.post("/v1/controllers", json=double_integrator_request("long", 8)).json()
-        queued = client.post("/v1/controllers", json=double_integrator_request("later", 7)).json()
+        running = client.post("/v1/controllers", json=double_integrator_request("long", 10, order=3)).json()
+        queued = client.post("/v1/controllers", json=double_integrator_request("later", 7, order=3)).json()
         deadline = time.monotonic() + 60
         while client.get(f"/v1/jobs/{running['job']}").json()["state"] != "running":
             assert time.monotonic() < deadline
