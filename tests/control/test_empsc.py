@@ -43,19 +43,24 @@ def _direct_cost(N_p, x_prev, u_prev, rho, rho_hat_eps, x_d, u_c, U):
     return cost, np.array([d_x, x_d, x, rho_hat_eps, 0.0, 0.0])
 
 
+def _random_operating_point(rng: np.random.Generator) -> tuple[float, float, float, float, float]:
+    """x(k−1), u(k−1), the true disturbance effect T_s fᵀρ, the estimate ε and x_d."""
+    x_prev, x_d = rng.uniform(-300, 300, size=2)
+    rho, eps = rng.uniform(-0.5, 0.5, size=2)
+    return x_prev, rng.uniform(-6.5, 6.5), rho, eps, x_d
+
+
 @settings(max_examples=100, deadline=None)
 @given(N_p=HORIZONS, seed=st.integers(0, 2**32 - 1))
 def test_cost_equals_the_direct_cost_up_to_a_constant(N_p, seed):
     rng = np.random.default_rng(seed)
     problem = build_empsc_problem(N_p=N_p)
-    x_prev, x_d = rng.uniform(-300, 300, size=2)
-    u_prev = rng.uniform(-6.5, 6.5)
-    rho, eps = rng.uniform(-0.5, 0.5, size=2)
+    point = _random_operating_point(rng)
     differences = []
     for _ in range(4):
         u_c = rng.uniform(-2, 2)
         U = rng.uniform(-6.5, 6.5, size=N_p)
-        J, sigma = _direct_cost(N_p, x_prev, u_prev, rho, eps, x_d, u_c, U)
+        J, sigma = _direct_cost(N_p, *point, u_c, U)
         differences.append(J - problem.objective(np.r_[u_c, U], sigma))
     # J − (½zᵀQ̄z + σᵀh̄ᵀz) is the constant C of (35): independent of z
     scale = max(1.0, abs(differences[0]))
@@ -67,14 +72,12 @@ def test_cost_equals_the_direct_cost_up_to_a_constant(N_p, seed):
 def test_constant_is_the_one_of_35(N_p, seed):
     rng = np.random.default_rng(seed)
     problem = build_empsc_problem(N_p=N_p)
-    x_prev, x_d = rng.uniform(-300, 300, size=2)
-    u_prev, rho, eps = rng.uniform(-6.5, 6.5), *rng.uniform(-0.5, 0.5, size=2)
-    J, sigma = _direct_cost(N_p, x_prev, u_prev, rho, eps, x_d, 0.0, np.zeros(N_p))
+    J, sigma = _direct_cost(N_p, *_random_operating_point(rng), 0.0, np.zeros(N_p))
     # at z = 0 the objective vanishes and J is C = d_x² + Σ_i (A^i x + Σ_{j<i} A^j ε − x_d)²
     A = PAPER_A.A
-    x = sigma[2]
+    d_x, x_d, x, eps = sigma[:4]
     free = [A**i * x + sum(A**j for j in range(i)) * eps - x_d for i in range(1, N_p + 1)]
-    assert J == pytest.approx(sigma[0] ** 2 + sum(e * e for e in free), rel=1e-10)
+    assert J == pytest.approx(d_x**2 + sum(e * e for e in free), rel=1e-10)
     assert problem.objective(np.zeros(N_p + 1), sigma) == 0.0
 
 

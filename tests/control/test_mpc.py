@@ -58,20 +58,17 @@ def test_online_qp_meets_the_kkt_conditions(N_p, seed):
     assert z == pytest.approx(z_exact, abs=KKT_TOL)
 
 
-def _explicit_law(N_p):
+@pytest.fixture(scope="module", params=[2, 3])
+def explicit(request):
+    """(problem, explicit law) for short horizons; N_p = 8 takes minutes and is a benchmark."""
     from services.explicit import solve
 
-    problem = build_empsc_problem(N_p=N_p)
+    problem = build_empsc_problem(N_p=request.param)
     return problem, solve(problem, outputs=APPLIED_OUTPUTS)
 
 
-@pytest.fixture(scope="module")
-def explicit_n2():
-    return _explicit_law(2)
-
-
-def test_explicit_law_equals_online_qp_at_random_sigma(explicit_n2):
-    problem, law = explicit_n2
+def test_explicit_law_equals_online_qp_at_random_sigma(explicit):
+    problem, law = explicit
     online = OnlineQP(problem)
     rng = np.random.default_rng(7)
     for _ in range(500):
@@ -82,9 +79,9 @@ def test_explicit_law_equals_online_qp_at_random_sigma(explicit_n2):
         assert z_explicit[0] == pytest.approx(z_online[0], abs=AGREEMENT_TOL)
 
 
-def test_explicit_and_online_agree_on_every_period_of_a_closed_loop_run(explicit_n2):
-    problem, law = explicit_n2
-    online = OnlineMPCController(N_p=2)
+def test_explicit_and_online_agree_on_every_period_of_a_closed_loop_run(explicit):
+    problem, law = explicit
+    online = OnlineMPCController(N_p=problem.nz - 1)
     plant = SpeedPlant(ripple=RIPPLE)
     sample, ref = plant.sample(), 1500 / RPM_PER_RAD_S
     for k in range(1500):
@@ -97,14 +94,14 @@ def test_explicit_and_online_agree_on_every_period_of_a_closed_loop_run(explicit
         sample = plant.step(i_q_ref)
 
 
-def test_empsc_controller_runs_on_any_law(explicit_n2):
-    problem, law = explicit_n2
-    explicit = EMPSCController(law, problem)
-    online = OnlineMPCController(N_p=2)
+def test_empsc_controller_runs_on_any_law(explicit):
+    problem, law = explicit
+    from_law = EMPSCController(law, problem)
+    online = OnlineMPCController(N_p=problem.nz - 1)
     plant_a, plant_b = SpeedPlant(ripple=RIPPLE), SpeedPlant(ripple=RIPPLE)
     a, b = plant_a.sample(), plant_b.sample()
     for _ in range(600):
-        u_a, u_b = explicit.update(a, 100.0), online.update(b, 100.0)
+        u_a, u_b = from_law.update(a, 100.0), online.update(b, 100.0)
         assert u_a == pytest.approx(u_b, abs=1e-5)
         a, b = plant_a.step(u_a), plant_b.step(u_b)
 
