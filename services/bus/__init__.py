@@ -20,12 +20,14 @@ from services.bus.keys import (
     artefact_selector,
     drive_key,
     drive_selector,
+    liveliness_key,
+    liveliness_selector,
     parse_key,
     validate_name,
 )
 from services.bus.messages import MESSAGE_TYPES, BusMessage, Command, Measurement, Status, Truth
 from services.bus.schemas import schema_name, schema_text, stale_schemas, write_schemas
-from services.bus.sequence import Arrival, SequenceTracker
+from services.bus.sequence import Arrival, SequenceTracker, sequence_stream
 from services.bus.session import (
     add_zenoh_arguments,
     config_from_args,
@@ -39,9 +41,9 @@ __all__ = [
     "ALL_KEYS", "DEFAULT_PORT", "SCHEMA_VERSION",
     "DecodeError", "decode", "decode_key", "encode", "model_for", "model_for_key",
     "ArtefactKey", "Channel", "DriveKey", "InvalidKey", "artefact_key", "artefact_selector", "drive_key",
-    "drive_selector", "parse_key", "validate_name",
+    "drive_selector", "liveliness_key", "liveliness_selector", "parse_key", "validate_name",
     "MESSAGE_TYPES", "BusMessage", "Command", "Measurement", "Status", "Truth",
     "schema_name", "schema_text", "stale_schemas", "write_schemas",
-    "Arrival", "SequenceTracker",
+    "Arrival", "SequenceTracker", "sequence_stream",
     "add_zenoh_arguments", "config_from_args", "load_config", "open_session", "peer_config", "resolve_config",
 ]

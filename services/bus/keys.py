@@ -1,6 +1,7 @@
 """Zenoh key expressions of the bus (shared/DESIGN.md, "Bus and logs").
 
-``empc/drives/<drive>/<channel>`` carries the control loop of one drive, and
+``empc/drives/<drive>/<channel>`` carries the control loop of one drive,
+``empc/drives/<drive>/alive/<node>`` holds the liveliness tokens of its nodes, and
 ``empc/artefacts/<name>/<version>`` serves controller artefacts.
 """
 
@@ -68,6 +69,19 @@ def drive_key(drive: str, channel: Channel | str) -> str:
 def drive_selector(drive: str) -> str:
     """Selector matching every channel of one drive."""
     return f"{KEY_ROOT}/drives/{validate_name(drive)}/*"
+
+
+def liveliness_key(drive: str, node: str = "runtime") -> str:
+    """Key of the liveliness token a node declares for a drive, e.g. ``empc/drives/d1/alive/runtime``.
+
+    The emulator watches it: when the runtime's token goes, the drive goes to its safe state.
+    """
+    return f"{KEY_ROOT}/drives/{validate_name(drive)}/alive/{validate_name(node, 'node name')}"
+
+
+def liveliness_selector(drive: str) -> str:
+    """Selector matching the liveliness tokens of every node of one drive."""
+    return f"{KEY_ROOT}/drives/{validate_name(drive)}/alive/*"
 
 
 def artefact_key(name: str, version: str) -> str:

@@ -5,6 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import StrEnum
 
+from services.bus.messages import BusMessage, Status
+
 
 class Arrival(StrEnum):
     """How one message relates to the previous one seen on its topic."""
@@ -14,6 +16,15 @@ class Arrival(StrEnum):
     GAP = "gap"  # messages were lost in between
     DUPLICATE = "duplicate"  # seq already seen, or older than the last one (reordered)
     RESTART = "restart"  # seq fell back to 0: the publisher restarted
+
+
+def sequence_stream(topic: str, message: BusMessage) -> str:
+    """The name under which ``message``'s ``seq`` is counted.
+
+    Every channel has one publisher except ``status``, which the runtime and the emulator of a
+    drive share: each node numbers its own status messages, so they are counted per node.
+    """
+    return f"{topic}#{message.node}" if isinstance(message, Status) else topic
 
 
 @dataclass

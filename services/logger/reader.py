@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
 
-from services.bus import BusMessage, SequenceTracker, decode_key
+from services.bus import BusMessage, SequenceTracker, decode_key, sequence_stream
 from services.logger._settings import SEQUENCE_METADATA
 
 
@@ -77,5 +77,5 @@ class McapSessionReader:
         """Sequence counters recomputed from the messages themselves (works on recovered files too)."""
         tracker = SequenceTracker()
         for logged in self.messages():
-            tracker.observe(logged.topic, logged.message.seq)
+            tracker.observe(sequence_stream(logged.topic, logged.message), logged.message.seq)
         return tracker.summary()

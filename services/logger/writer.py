@@ -15,7 +15,16 @@ import time
 from collections.abc import Callable
 from types import TracebackType
 
-from services.bus import Arrival, BusMessage, SequenceTracker, decode_key, encode, schema_name, schema_text
+from services.bus import (
+    Arrival,
+    BusMessage,
+    SequenceTracker,
+    decode_key,
+    encode,
+    schema_name,
+    schema_text,
+    sequence_stream,
+)
 from services.logger._mcap_format import McapFile
 from services.logger._settings import (
     DEFAULT_CHUNK_BYTES,
@@ -168,7 +177,7 @@ class McapSessionWriter:
         channel = self._channels.get(topic)
         if channel is None:
             channel = self._register(topic, type(message))
-        arrival = self.sequences.observe(topic, message.seq)
+        arrival = self.sequences.observe(sequence_stream(topic, message), message.seq)
         chunk_written = self._mcap.add_message(
             channel, message.seq % MCAP_SEQUENCE_MODULUS, time.time_ns() if log_time is None else log_time,
             message.stamp, data,

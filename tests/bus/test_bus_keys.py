@@ -2,13 +2,25 @@ from __future__ import annotations
 
 import pytest
 
-from services.bus import ArtefactKey, Channel, DriveKey, InvalidKey, artefact_key, drive_key, parse_key
+from services.bus import (
+    ArtefactKey,
+    Channel,
+    DriveKey,
+    InvalidKey,
+    artefact_key,
+    drive_key,
+    liveliness_key,
+    liveliness_selector,
+    parse_key,
+)
 
 
 def test_drive_keys_follow_the_design():
     assert drive_key("d1", "measurement") == "empc/drives/d1/measurement"
     assert drive_key("pmsm-2", Channel.TRUTH) == "empc/drives/pmsm-2/truth"
     assert artefact_key("pmsm-empsc", "3") == "empc/artefacts/pmsm-empsc/3"
+    assert liveliness_key("d1") == "empc/drives/d1/alive/runtime"
+    assert liveliness_selector("d1") == "empc/drives/d1/alive/*"
 
 
 @pytest.mark.parametrize("bad", ["", "a/b", "*", "d$1", "d?", "d#", "-lead", "x" * 65, "with space"])

@@ -79,7 +79,7 @@ def test_sequence_gaps_are_counted_per_topic_and_stored(tmp_path):
             writer.write(STATUS, Status(seq=seq, node="emulator", state="ok"))
     expected = {
         MEASUREMENT: {"received": 7, "gaps": 2, "missing": 4, "duplicates": 1, "restarts": 0},
-        STATUS: {"received": 3, "gaps": 0, "missing": 0, "duplicates": 0, "restarts": 0},
+        f"{STATUS}#emulator": {"received": 3, "gaps": 0, "missing": 0, "duplicates": 0, "restarts": 0},
     }
     assert writer.sequences.summary() == expected
     reader = McapSessionReader(path)
