@@ -10,9 +10,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-#: Rated torque of paper A's 30 W, 3000 rpm machine, 30 W / (3000 rpm in rad/s); the reference of
-#: the torque ripple factor (43).
-TAU_RATED = 0.0955
+# τ_rated = 30 W / (3000 rpm in rad/s) ≈ 0.0955 Nm, the reference of the torque ripple factor (43);
+# named once, with the drive it belongs to.
+from services.plants import TAU_RATED
+
+__all__ = ["PAPER_A", "RPM_PER_RAD_S", "TAU_RATED", "PaperAParameters"]
 #: rpm per rad/s, for the report-facing metrics only (inside, speed is rad/s).
 RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
 

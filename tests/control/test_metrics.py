@@ -29,11 +29,11 @@ def test_speed_ripple_is_peak_to_peak_in_rpm():
 def test_torque_ripple_factor_is_pk_pk_over_rated_torque():
     t = np.arange(0, 0.1, DT)
     tau = 0.05 + 0.01 * np.sin(2 * np.pi * 333.3 * t) - 0.005 * np.cos(2 * np.pi * 1000 * t)
-    expected = np.ptp(tau) / 0.0955 * 100
-    assert TAU_RATED == 0.0955
+    assert TAU_RATED == pytest.approx(0.0955, abs=1e-4)
+    expected = np.ptp(tau) / TAU_RATED * 100
     assert metrics.torque_ripple_factor(tau) == pytest.approx(expected, rel=1e-12)
     square = np.where(np.sin(2 * np.pi * 100 * t) >= 0, 0.06, 0.04)
-    assert metrics.torque_ripple_factor(square) == pytest.approx(0.02 / 0.0955 * 100, rel=1e-12)
+    assert metrics.torque_ripple_factor(square) == pytest.approx(0.02 / TAU_RATED * 100, rel=1e-12)
 
 
 @pytest.mark.parametrize("rpm", [300, 1200, 2000, 3000])
