@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import pathlib
-from collections.abc import Sequence
+import time
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -68,7 +69,7 @@ class ExplicitLaw:
         law_of_region: np.ndarray,
         A_F: np.ndarray,
         b_F: np.ndarray,
-        tree: SearchTree,
+        tree: SearchTree | None,
         seconds: float,
     ) -> None:
         self.problem = problem
@@ -79,9 +80,23 @@ class ExplicitLaw:
         self.law_of_region = law_of_region
         self.A_F = A_F
         self.b_F = b_F
-        self.tree = tree
         self.seconds = seconds
-        self._point = point_evaluator(tree, laws_K, laws_k, A_F, b_F + MEMBERSHIP_TOL)
+        self.tree_seconds = 0.0
+        self._tree = tree
+        self._point: Callable[[list[float]], list[float] | None] | None = None
+
+    @property
+    def tree(self) -> SearchTree:
+        """The point-location tree, built on first use: the partition is the solver's result, the tree
+        an index over it, and its construction is timed separately (``tree_seconds``)."""
+        if self._tree is None:
+            started = time.perf_counter()
+            self._tree = build_tree(
+                [r.A_r for r in self.regions], [r.b_r for r in self.regions], self.law_of_region,
+                len(self.laws_K), centres=[r.center for r in self.regions],
+            )
+            self.tree_seconds = time.perf_counter() - started
+        return self._tree
 
     @classmethod
     def from_regions(
@@ -93,13 +108,11 @@ class ExplicitLaw:
         b_F: np.ndarray,
         seconds: float,
     ) -> ExplicitLaw:
-        """Merge the applied laws of ``regions`` and build the search tree over them."""
+        """Merge the applied laws of ``regions``; the search tree follows on first use."""
         K = np.stack([r.K[list(outputs)] for r in regions])
         k = np.stack([r.k[list(outputs)] for r in regions])
         laws_K, laws_k, law_of_region = merge_laws(K, k)
-        tree = build_tree([r.A_r for r in regions], [r.b_r for r in regions], law_of_region, len(laws_K),
-                          centres=[r.center for r in regions])
-        return cls(problem, regions, outputs, laws_K, laws_k, law_of_region, A_F, b_F, tree, seconds)
+        return cls(problem, regions, outputs, laws_K, laws_k, law_of_region, A_F, b_F, None, seconds)
 
     # -- statistics ----------------------------------------------------------------------------
     @property
@@ -130,6 +143,7 @@ class ExplicitLaw:
             "tree_nodes": self.tree.n_nodes,
             "tree_bytes": self.tree.nbytes,
             "seconds": self.seconds,
+            "tree_seconds": self.tree_seconds,
         }
 
     # -- evaluation ----------------------------------------------------------------------------
@@ -138,6 +152,9 @@ class ExplicitLaw:
         point = theta.tolist() if isinstance(theta, np.ndarray) else [float(t) for t in theta]
         if len(point) != self.problem.ntheta:
             raise ValueError(f"theta must have {self.problem.ntheta} entries, got {len(point)}")
+        if self._point is None:
+            self._point = point_evaluator(self.tree, self.laws_K, self.laws_k, self.A_F,
+                                          self.b_F + MEMBERSHIP_TOL)
         out = self._point(point)
         return None if out is None else np.array(out)
 

@@ -1,0 +1,125 @@
+"""Known answers, limits, progress and the law file of the exact mp-QP solver."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from services.explicit import (
+    MPQP,
+    ExplicitLaw,
+    InfeasibleProblemError,
+    InvalidProblemError,
+    RegionLimitExceeded,
+    SolverSettings,
+    TimeLimitExceeded,
+    solve,
+)
+
+
+def saturation_problem() -> MPQP:
+    """min (z − θ)² s.t. −1 ≤ z ≤ 1 over θ ∈ [−3, 3]: z* = sat(θ), three regions."""
+    return MPQP([[2.0]], [0.0], [[-2.0]], [[1.0], [-1.0]], [1.0, 1.0], [[0.0], [0.0]], [-3.0], [3.0])
+
+
+def projection_problem() -> MPQP:
+    """z* = projection of θ ∈ [−2, 2]² onto the box [−1, 1]²: nine regions, nine laws."""
+    eye = np.eye(2)
+    return MPQP(2 * eye, np.zeros(2), -2 * eye, np.vstack([eye, -eye]), np.ones(4), np.zeros((4, 2)),
+                [-2.0, -2.0], [2.0, 2.0])
+
+
+def test_saturation_known_answer() -> None:
+    law = solve(saturation_problem())
+    assert law.n_regions == 3
+    thetas = np.linspace(-3, 3, 61)[:, None]
+    np.testing.assert_allclose(law.evaluate(thetas)[:, 0], np.clip(thetas[:, 0], -1, 1), atol=1e-12)
+    for theta in thetas:
+        np.testing.assert_allclose(law(theta), np.clip(theta, -1, 1), atol=1e-12)
+    assert law([3.5]) is None
+    assert np.isnan(law.evaluate(np.array([[-3.5]]))).all()
+
+
+def test_projection_regions_laws_and_value_function() -> None:
+    problem = projection_problem()
+    law = solve(problem)
+    assert law.n_regions == 9 and law.n_laws == 9
+    rng = np.random.default_rng(3)
+    for theta in rng.uniform(-2, 2, (200, 2)):
+        z = np.clip(theta, -1, 1)
+        np.testing.assert_allclose(law(theta), z, atol=1e-12)
+        region = law.regions[law.locate_region(theta)]
+        value = 0.5 * theta @ region.Q_v @ theta + region.q_v @ theta + region.c_v
+        assert value == pytest.approx(problem.objective(z, theta), abs=1e-10)
+        lam = region.L @ theta + region.l
+        assert np.all(lam >= -1e-10)
+
+
+def test_outputs_merge_laws() -> None:
+    law = solve(projection_problem(), outputs=[0])
+    assert law.n_regions == 9 and law.n_laws == 3
+    np.testing.assert_allclose(law([1.7, -0.2]), [1.0])
+
+
+def test_feasible_set_smaller_than_box() -> None:
+    # z ≤ θ − 1 and z ≥ −1 need θ ≥ 0: the feasible set is half of the box.
+    problem = MPQP([[2.0]], [0.0], [[0.0]], [[1.0], [-1.0]], [-1.0, 1.0], [[1.0], [0.0]], [-2.0], [2.0])
+    law = solve(problem)
+    assert law([-0.5]) is None
+    np.testing.assert_allclose(law([0.5]), [-0.5])
+
+
+def test_infeasible_problem_is_reported() -> None:
+    problem = MPQP([[2.0]], [0.0], [[0.0]], [[1.0], [-1.0]], [-1.0, 0.0], [[0.0], [0.0]], [-1.0], [1.0])
+    with pytest.raises(InfeasibleProblemError):
+        solve(problem)
+
+
+def test_limits_name_themselves() -> None:
+    with pytest.raises(RegionLimitExceeded, match="max_regions"):
+        solve(projection_problem(), settings=SolverSettings(max_regions=2))
+    with pytest.raises(TimeLimitExceeded, match="time_limit"):
+        solve(projection_problem(), settings=SolverSettings(time_limit=0.0))
+
+
+def test_progress_reports_regions() -> None:
+    seen: list[tuple[int, int]] = []
+    solve(projection_problem(), settings=SolverSettings(progress_every=1),
+          progress=lambda found, queued: seen.append((found, queued)))
+    assert seen and seen[-1] == (9, 0)
+    assert [found for found, _ in seen] == sorted(found for found, _ in seen)
+
+
+def test_bad_outputs_rejected() -> None:
+    with pytest.raises(InvalidProblemError, match="outputs"):
+        solve(saturation_problem(), outputs=[1])
+
+
+def test_law_file_round_trip() -> None:
+    law = solve(projection_problem(), outputs=[1])
+    text = json.dumps(law.to_dict())
+    loaded = ExplicitLaw.from_dict(json.loads(text))
+    thetas = np.random.default_rng(0).uniform(-2.5, 2.5, (500, 2))
+    np.testing.assert_array_equal(loaded.evaluate(thetas), law.evaluate(thetas))
+    assert loaded.n_regions == law.n_regions and loaded.depth == law.depth
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"H": [[1.0, 0.0], [0.0, -1.0]]}, "positive definite"),
+        ({"f": [0.0]}, "f must have length 2"),
+        ({"B": np.zeros((3, 1))}, "B must have shape"),
+        ({"theta_max": [-3.0]}, "theta_max must exceed"),
+        ({"H": [[1.0, 0.5], [0.0, 1.0]]}, "symmetric"),
+        ({"b": [1.0, np.nan, 1.0, 1.0]}, "non-finite"),
+    ],
+)
+def test_bad_problems_rejected_up_front(change: dict, message: str) -> None:
+    data = dict(H=np.eye(2), f=np.zeros(2), F=np.zeros((2, 1)), A=np.vstack([np.eye(2), -np.eye(2)]),
+                b=np.ones(4), B=np.zeros((4, 1)), theta_min=[-1.0], theta_max=[1.0])
+    data.update(change)
+    with pytest.raises(InvalidProblemError, match=message):
+        MPQP(**data)
