@@ -160,13 +160,12 @@ def build_empsc_problem(
 
 def check_sigma(problem: MPQP, sigma: np.ndarray) -> None:
     """Raise SigmaOutOfRangeError naming each entry of σ outside the problem's box."""
-    low = sigma < problem.theta_min
-    high = sigma > problem.theta_max
-    if low.any() or high.any():
-        lo, hi = problem.theta_min, problem.theta_max
+    lo, hi = problem.theta_min, problem.theta_max
+    outside = (sigma < lo) | (sigma > hi)
+    if outside.any():
         bad = [
             f"{SIGMA_NAMES[i]} = {sigma[i]:.6g} not in [{lo[i]:.6g}, {hi[i]:.6g}]"
-            for i in np.flatnonzero(low | high)
+            for i in np.flatnonzero(outside)
         ]
         raise SigmaOutOfRangeError(
             "σ is outside the parameter box of the EMPSC law: " + "; ".join(bad)
