@@ -39,3 +39,13 @@ def test_a_compiled_artefact_satisfies_its_schemas():
     spec_schema = json.loads((schemas.SCHEMAS_ROOT / "specs" / "mpqp.schema.json").read_text())
     assert jsonschema_rs.validator_for(spec_schema).is_valid(TINY["spec"])
     assert not jsonschema_rs.validator_for(spec_schema).is_valid({**TINY["spec"], "bogus": 1})
+
+
+def test_the_same_spec_compiles_to_the_same_content(tmp_path):
+    first = compile_artefact(TINY["name"], TINY["kind"], TINY["spec"], validation_samples=50)
+    second = compile_artefact(TINY["name"], TINY["kind"], TINY["spec"], validation_samples=50)
+    assert first[1] == second[1]  # every file, byte for byte
+    assert first[0]["content_sha256"] == second[0]["content_sha256"]
+    assert {k: v for k, v in first[0].items() if k != "build"} == {
+        k: v for k, v in second[0].items() if k != "build"
+    }
