@@ -5,10 +5,12 @@
 >>> sample, truth = drive.step(i_q_ref=1.0)      # one speed period T_s = 0.5 ms
 """
 
+# _params comes first: _drive imports services.control, whose params module imports TAU_RATED from this
+# package while it is still initialising.
+from ._params import TAU_RATED, DriveConfig, PMSMParams, RippleConfig  # noqa: I001
 from ._current_loop import CurrentLoop, svpwm_limit
 from ._drive import LoadProfile, PMSMDrive, TruthBatch
 from ._machine import PMSMModel
-from ._params import TAU_RATED, DriveConfig, PMSMParams, RippleConfig
 from ._sensors import FOAW, CurrentSensors, Encoder
 
 __all__ = [

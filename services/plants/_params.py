@@ -12,7 +12,7 @@ SI units throughout: A, V, Ω, H, Nm, kg·m², s, rad.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, replace
 
 #: Rated torque of the 30 W, 3000 rpm machine (Nm): 30 W / (3000 rpm in rad/s).
 TAU_RATED = 30.0 / (3000.0 * 2.0 * math.pi / 60.0)
@@ -30,8 +30,11 @@ RK4_SUBSTEPS = 2
 CURRENT_BANDWIDTH_HZ = 1000.0
 #: Incremental encoder resolution (counts per mechanical revolution), paper A Section V.
 ENCODER_COUNTS = 20000
-#: Longest FOAW window, in speed-loop samples (10 ms at T_s = 0.5 ms).
-FOAW_WINDOW_MAX = 20
+#: Longest FOAW window, in speed-loop samples (40 ms at T_s = 0.5 ms). Paper A does not give it; it is
+#: part of the calibration (services/plants/calibration.py): at 20 samples the encoder quantum alone,
+#: through the PI speed loop's K_p = 4.3 A·s/rad, gives TRF 54 % at 2000 rpm with every ripple source
+#: off, above the 37.5 % of Table 5; at 80 the floor is 26 %.
+FOAW_WINDOW_MAX = 80
 #: FOAW noise bound d, in encoder counts: a floor-quantised position is off by less than one count.
 FOAW_NOISE_BOUND_COUNTS = 1.0
 #: Standard deviation of the white noise on each phase-current sample (A), an ADC noise floor.
@@ -109,7 +112,12 @@ class RippleConfig:
     @classmethod
     def none(cls) -> RippleConfig:
         """An ideal drive: sinusoidal flux, no cogging, perfect current sensors."""
-        return cls()
+        return cls(**{f.name: 0.0 for f in fields(cls)})
+
+    @classmethod
+    def only(cls, **amplitudes: float) -> RippleConfig:
+        """The ideal drive with just the given causes, e.g. ``RippleConfig.only(psi_5=0.02)``."""
+        return replace(cls.none(), **amplitudes)
 
 
 @dataclass(frozen=True)

@@ -79,10 +79,19 @@ class FOAW:
         hist.pop()
         hist.insert(0, y)
         d = self.d
+        # The band test of window n is a bound on its slope s_n = (y − y_n)/n per sample:
+        # (y − y_j − d)/j ≤ s_n ≤ (y − y_j + d)/j for every j < n. Carrying the tightest bounds as n
+        # grows makes the search O(n_max) instead of O(n_max²).
+        lower = -math.inf
+        upper = math.inf
         n_ok = 1
         for n in range(2, self.n_max + 1):
-            step = (y - hist[n]) / n
-            if any(abs(hist[j] - (y - step * j)) > d for j in range(1, n)):
+            j = n - 1
+            rise = y - hist[j]
+            lower = max(lower, (rise - d) / j)
+            upper = min(upper, (rise + d) / j)
+            slope = (y - hist[n]) / n
+            if slope < lower or slope > upper:
                 break
             n_ok = n
         self._n = n_ok

@@ -36,10 +36,10 @@ def _dominant(spectrum: dict[int, float]) -> int:
 @pytest.mark.parametrize(
     ("ripple", "order"),
     [
-        (RippleConfig(offset_a=0.05), 1),
-        (RippleConfig(gain_a=0.05), 2),
-        (RippleConfig(psi_5=0.03), 6),
-        (RippleConfig(T_cog_12=0.004), 12),
+        (RippleConfig.only(offset_a=0.05), 1),
+        (RippleConfig.only(gain_a=0.05), 2),
+        (RippleConfig.only(psi_5=0.03), 6),
+        (RippleConfig.only(T_cog_12=0.004), 12),
     ],
     ids=["sensor-offset", "sensor-gain", "flux-5th", "cogging-12"],
 )
@@ -50,7 +50,7 @@ def test_each_cause_gives_its_torque_order(ripple: RippleConfig, order: int) -> 
 
 
 def _run(seed: int) -> tuple[np.ndarray, np.ndarray]:
-    drive = PMSMDrive(ripple=RippleConfig(offset_a=0.01, gain_b=0.01), seed=seed)
+    drive = PMSMDrive(ripple=RippleConfig.only(offset_a=0.01, gain_b=0.01), seed=seed)
     out = run_scenario(PISpeedController(), drive, 600.0, 0.05)
     return out.omega_m, out.truth_i_abc
 
@@ -76,7 +76,7 @@ def test_reset_restarts_the_same_run() -> None:
 
 
 def test_configuration_is_recorded_as_json() -> None:
-    drive = PMSMDrive(ripple=RippleConfig(psi_5=0.02), seed=11, load=LoadProfile(0.1, 7.0, 9.0))
+    drive = PMSMDrive(ripple=RippleConfig.only(psi_5=0.02), seed=11, load=LoadProfile(0.1, 7.0, 9.0))
     record = json.loads(json.dumps(drive.to_dict()))
     assert record["seed"] == 11
     assert record["ripple"]["psi_5"] == 0.02

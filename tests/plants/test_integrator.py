@@ -11,7 +11,9 @@ from scipy.integrate import solve_ivp
 from services.plants import DriveConfig, PMSMModel, PMSMParams, RippleConfig
 
 #: Every flux and cogging harmonic on, larger than any calibrated value, so the test is a worst case.
-STRONG_RIPPLE = RippleConfig(T_cog_6=0.004, T_cog_12=0.002, psi_5=0.03, psi_7=0.02, psi_11=0.01, psi_13=0.01)
+STRONG_RIPPLE = RippleConfig.only(
+    T_cog_6=0.004, T_cog_12=0.002, psi_5=0.03, psi_7=0.02, psi_11=0.01, psi_13=0.01
+)
 T_C = DriveConfig().T_c
 N_PERIODS = 400  # 20 ms
 OMEGA_0 = 3000.0 * 2.0 * math.pi / 60.0

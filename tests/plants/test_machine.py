@@ -10,7 +10,7 @@ import pytest
 from services.plants import PMSMModel, PMSMParams, RippleConfig
 
 PARAMS = PMSMParams()
-FLUX_HARMONICS = RippleConfig(psi_5=0.03, psi_7=0.02, psi_11=0.015, psi_13=0.01)
+FLUX_HARMONICS = RippleConfig.only(psi_5=0.03, psi_7=0.02, psi_11=0.015, psi_13=0.01)
 ANGLES = np.linspace(0.0, 2.0 * math.pi, 37)
 OMEGA_M = 150.0
 SHIFTS = (0.0, -2.0 * math.pi / 3.0, 2.0 * math.pi / 3.0)
@@ -86,7 +86,7 @@ def test_flux_harmonics_give_torque_at_orders_6_and_12_only() -> None:
 
 
 def test_cogging_torque_at_zero_current() -> None:
-    ripple = RippleConfig(T_cog_6=0.003, T_cog_12=-0.001)
+    ripple = RippleConfig.only(T_cog_6=0.003, T_cog_12=-0.001)
     model = PMSMModel(PARAMS, ripple)
     for th in ANGLES:
         expected = 0.003 * math.sin(6 * th) - 0.001 * math.sin(12 * th)

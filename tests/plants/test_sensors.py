@@ -111,3 +111,32 @@ def test_current_sensors_apply_gain_offset_and_noise() -> None:
     i_a, i_b = sensors.measure(2.0, -1.0, 0.001, 0.0)
     assert i_a == pytest.approx(1.03 * 2.0 + 0.01 + 0.001)
     assert i_b == pytest.approx(0.99 * -1.0 - 0.02)
+
+
+def _foaw_by_definition(history: list[float], n_max: int, d: float, T: float) -> float:
+    """End-fit FOAW written straight from its definition, O(n²): history[0] is the newest sample."""
+    y = history[0]
+    n_ok = 1
+    for n in range(2, n_max + 1):
+        slope = (y - history[n]) / n
+        if any(abs(history[j] - (y - slope * j)) > d for j in range(1, n)):
+            break
+        n_ok = n
+    return (y - history[n_ok]) / (n_ok * T)
+
+
+def test_foaw_equals_its_definition_on_random_motion() -> None:
+    rng = np.random.default_rng(5)
+    n_max = 30
+    foaw = FOAW(T_S, n_max, Q)
+    foaw.reset(0.0)
+    history = [0.0] * (n_max + 1)
+    speed = 50.0
+    position = 0.0
+    for _ in range(3000):
+        speed += rng.normal(0.0, 2.0)
+        position += speed * T_S
+        y = _quantised(position) + Q * 0.3 * rng.standard_normal()
+        history = [y, *history[:-1]]
+        expected = _foaw_by_definition(history, n_max, Q, T_S)
+        assert foaw.update(y) == pytest.approx(expected, rel=1e-9, abs=1e-9)
