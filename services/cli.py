@@ -6,11 +6,11 @@ import argparse
 import importlib
 import sys
 
-#: Modules that add subcommands; each defines ``register(subparsers) -> None`` and sets ``func`` on its parsers.
+#: Modules that add subcommands; each defines ``register(subparsers) -> None`` and sets ``func``.
 #: A module that runs a service also defines ``register_serve(serve_subparsers)``, which adds its parser
 #: under the one shared ``empc serve`` command (``empc serve synthesis``, ``empc serve logger`` ...).
 COMMAND_MODULES = (
-    "services.explicit.commands",
+    "services.solve_commands",
     "services.logger.commands",
     "services.synthesis.commands",
 )
