@@ -11,6 +11,8 @@ import tempfile
 import time
 from typing import Any
 
+from services.progress import ProgressBar
+
 from ._settings import DEFAULT_HOST, DEFAULT_PORT, DEFAULT_STORE, ENV_TOKEN, ServiceSettings
 
 #: Seconds between two polls of a job by ``empc compile --server``.
@@ -82,27 +84,18 @@ def _store(args: argparse.Namespace):  # type: ignore[no-untyped-def]
 
 
 class _Bar:
-    """One stderr line: regions found so far and the elapsed time (the total is not known in advance)."""
+    """The shared progress line (services.progress), fed with the regions found so far."""
 
     def __init__(self, label: str) -> None:
-        self.label = label
-        self.started = time.monotonic()
-        self.tty = sys.stderr.isatty()
-        self.last = -1
+        self._bar = ProgressBar(f"compiling {label}")
+        self._regions = 0
 
     def update(self, regions: int, state: str = "running") -> None:
-        if regions == self.last and not self.tty:
-            return
-        self.last = regions
-        width = min(30, regions // 25 % 31)  # a bar that grows with the regions, wrapping every 750
-        elapsed = time.monotonic() - self.started
-        line = f"{self.label} [{'#' * width:<30}] {regions} regions, {elapsed:5.1f} s ({state})"
-        sys.stderr.write(("\r" + line) if self.tty else line + "\n")
-        sys.stderr.flush()
+        self._regions = regions
+        self._bar.update(regions, note=f"regions ({state})")
 
-    def done(self) -> None:
-        if self.tty:
-            sys.stderr.write("\n")
+    def close(self, state: str) -> None:
+        self._bar.close(self._regions, note=f"regions ({state})")
 
 
 def _print_json(value: Any) -> None:
@@ -150,11 +143,11 @@ def _compile_local(args: argparse.Namespace, request: dict[str, Any]) -> int:
             progress=bar.update,
         )
     except CompileFailure as exc:
-        bar.done()
+        bar.close("failed")
         print(f"empc compile: {exc}", file=sys.stderr)
         return 1
-    bar.update(manifest["n_regions"], "done")
-    bar.done()
+    bar.update(manifest["n_regions"])
+    bar.close("succeeded")
     version, _created = store.write(prepared.name, manifest, files)
     _print_json(store.manifest(prepared.name, version))
     return 0
@@ -175,7 +168,7 @@ def _compile_remote(args: argparse.Namespace, request: dict[str, Any]) -> int:
         job = reply.json()
         while job["state"] not in ("succeeded", "failed"):
             if time.monotonic() > deadline:
-                bar.done()
+                bar.close(job["state"])
                 print(
                     f"empc compile: gave up after {args.timeout:g} s; the job is {location}", file=sys.stderr
                 )
@@ -184,7 +177,7 @@ def _compile_remote(args: argparse.Namespace, request: dict[str, Any]) -> int:
             time.sleep(POLL_SECONDS)
             job = client.get(location).json()
         bar.update(job["progress"], job["state"])
-        bar.done()
+        bar.close(job["state"])
         if job["state"] == "failed":
             print(f"empc compile: {job['error']}", file=sys.stderr)
             return 1

@@ -1,4 +1,4 @@
-"""A real synthesis service for the tests: `python -m services.synthesis`, the code of `empc serve`."""
+"""A real synthesis service for the tests: `empc serve synthesis` in its own session, always stopped."""
 
 from __future__ import annotations
 
