@@ -51,7 +51,9 @@ class Server:
                 [
                     sys.executable,
                     "-m",
-                    "services.synthesis",
+                    "services.cli",
+                    "serve",
+                    "synthesis",
                     "--host",
                     "127.0.0.1",
                     "--port",
