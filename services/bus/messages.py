@@ -52,6 +52,9 @@ class Command(BusMessage):
     t: float = Field(description="Drive time of the measurement answered (s).")
     measurement_seq: NonNegativeInt = Field(description="`seq` of the measurement answered.")
     i_q_ref: float = Field(description="q-axis current reference (A).")
+    omega_ref: float = Field(
+        description="Speed reference the law tracked (rad/s): with it, replay can re-run a controller."
+    )
     controller: str = Field(description="Controller that computed it, as NAME@VERSION.")
     saturated: bool = Field(
         default=False, description="σ lay outside the partition; the nearest feasible law was applied."

@@ -28,7 +28,8 @@ def _truth(n: int = 3) -> Truth:
 
 EXAMPLES = [
     Measurement(seq=0, stamp=1, t=0.0, theta_e=1.0, omega_m=209.4, i_dq=(0.1, -2.0)),
-    Command(seq=1, stamp=2, t=0.0, measurement_seq=0, i_q_ref=1.5, controller="pmsm-empsc@1"),
+    Command(seq=1, stamp=2, t=0.0, measurement_seq=0, i_q_ref=1.5, omega_ref=209.4,
+            controller="pmsm-empsc@1"),
     Status(seq=2, stamp=3, node="runtime", state="ok", period=1e-4, counters={"lost": 2.0}),
     _truth(),
 ]

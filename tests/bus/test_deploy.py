@@ -163,23 +163,28 @@ def test_mutual_tls_and_the_acl_limit_each_node_to_its_own_keys(tls):
         emulator.liveliness().declare_subscriber(liveliness_selector("d1"),
                                                  lambda sample: alive.append(str(sample.key_expr)))
         token = runtime.liveliness().declare_token(liveliness_key("d1", "runtime"))
-        time.sleep(SETTLE_S)  # declarations reach the router
 
-        emulator.put("empc/drives/d1/measurement", "from-emulator")
-        runtime.put("empc/drives/d1/command", "from-runtime")
-        # Each of these is a key the sender does not own; a session hears its own puts locally,
-        # so each forgery is looked for in the other sessions only.
-        emulator.put("empc/drives/d1/command", "forged-by-emulator")
-        runtime.put("empc/drives/d1/measurement", "forged-by-runtime")
-        logger.put("empc/drives/d1/command", "forged-by-logger")
-        emulator.put("empc/drives/d2/measurement", "other-drive-by-emulator")
+        expected = {
+            "logger": {"empc/drives/d1/measurement=from-emulator", "empc/drives/d1/command=from-runtime"},
+            "emulator": {"empc/drives/d1/command=from-runtime"},
+            "runtime": {"empc/drives/d1/measurement=from-emulator"},
+        }
 
-        wait_for(lambda: {"empc/drives/d1/measurement=from-emulator", "empc/drives/d1/command=from-runtime"}
-                 <= set(heard["logger"].payloads), DELIVERY_TIMEOUT_S, "the logger to hear both nodes")
-        wait_for(lambda: "empc/drives/d1/command=from-runtime" in heard["emulator"].payloads,
-                 DELIVERY_TIMEOUT_S, "the emulator to get the command")
-        wait_for(lambda: "empc/drives/d1/measurement=from-emulator" in heard["runtime"].payloads,
-                 DELIVERY_TIMEOUT_S, "the runtime to get the measurement")
+        def one_round() -> bool:
+            emulator.put("empc/drives/d1/measurement", "from-emulator")
+            runtime.put("empc/drives/d1/command", "from-runtime")
+            # Keys the sender does not own. A session hears its own puts locally, so each forgery
+            # is looked for in the other sessions only.
+            emulator.put("empc/drives/d1/command", "forged-by-emulator")
+            runtime.put("empc/drives/d1/measurement", "forged-by-runtime")
+            logger.put("empc/drives/d1/command", "forged-by-logger")
+            emulator.put("empc/drives/d2/measurement", "other-drive-by-emulator")
+            time.sleep(0.05)
+            return all(want <= set(heard[node].payloads) for node, want in expected.items())
+
+        # Rounds until the allowed traffic flows (the routes may take a moment), then one more.
+        wait_for(one_round, DELIVERY_TIMEOUT_S, "the allowed messages to arrive")
+        one_round()
         time.sleep(SETTLE_S)
         assert [p for p in heard["logger"].payloads if "forged-by-emulator" in p or "forged-by-runtime" in p
                 or "other-drive" in p] == []
