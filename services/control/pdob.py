@@ -71,6 +71,16 @@ On the Euler plant (24), x(k+1) − A x − B u = T_s φᵀρ_J, so the bracket 
 With |φ|² = 1 + N_H = 4 (three harmonics), K_ρ = 25, κ1 = 5 ≤ K_x ≤ κ2 = 30 and T_s = 0.5 ms, the
 second term is at most T_s(1.25 s² + 0.45 e_x²) and the first at most −T_s(25 s² + 5 e_x²): V decreases
 at every step, for any choice of u_c within (23).
+
+Limits of the sampled regressor
+-------------------------------
+φ(k) is sampled at 1/T_s = 2 kHz, so an order n whose frequency n f_e lies above the 1 kHz Nyquist
+frequency aliases. At 2000 rpm (f_e = 166.7 Hz) the 12th order is at 2 kHz itself: sin 12θ_e and
+cos 12θ_e are constant from sample to sample and indistinguishable from the load entry; at 3000 rpm
+the 6th (1.5 kHz) aliases onto the 2nd (500 Hz). The sum φᵀρ̂ at the samples, which is all the MPC
+uses, still converges; the split between the aliased entries does not, and with measurement noise it
+wanders. The Lyapunov argument above is for the model (24) with the true speed; it says nothing about
+a measured speed that lags (FOAW) or a current that lags its reference.
 """
 
 from __future__ import annotations
