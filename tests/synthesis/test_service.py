@@ -60,3 +60,32 @@ def test_a_restart_reports_interrupted_jobs_as_failed(start_server, tmp_path):
             client, client.post("/v1/controllers", json=double_integrator_request("later", 2)).json()
         )
         assert again["state"] == "succeeded"
+
+
+def test_two_services_on_one_store_get_distinct_versions(start_server, tmp_path):
+    store = tmp_path / "shared-store"
+    servers = [start_server(store=store), start_server(store=store)]
+    requests = [double_integrator_request("twin", 3, u_max=u) for u in (0.7, 0.9)]
+    clients = [server.client() for server in servers]
+    try:
+        jobs = [
+            client.post("/v1/controllers", json=r).json() for client, r in zip(clients, requests, strict=True)
+        ]
+        jobs = [wait_job(client, job) for client, job in zip(clients, jobs, strict=True)]
+        assert [job["state"] for job in jobs] == ["succeeded", "succeeded"]
+        assert sorted(job["version"] for job in jobs) == [1, 2]
+        for client, job, request in zip(clients, jobs, requests, strict=True):
+            manifest = client.get(f"/v1/controllers/twin/versions/{job['version']}").json()
+            assert manifest["spec"]["b"] == request["spec"]["b"]  # each version holds its own spec
+    finally:
+        for client in clients:
+            client.close()
+
+
+def test_a_time_limit_fails_the_job_cleanly(server):
+    request = double_integrator_request("hurried", 7, order=3)
+    request["spec"]["limits"] = {"time_limit": 0.05}
+    with server.client() as client:
+        job = wait_job(client, client.post("/v1/controllers", json=request).json())
+        assert job["state"] == "failed" and "time_limit" in job["error"], job
+        assert client.get("/healthz").status_code == 200
