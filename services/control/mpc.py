@@ -75,7 +75,11 @@ class OnlineQP:
 
 
 class _MPCSpeedController:
-    """Forms σ each period, checks it, evaluates the law and applies (38)."""
+    """Forms σ each period, checks it, evaluates the law and applies (38).
+
+    ``_solve`` is the hook a subclass may override to change what happens at a σ outside the box
+    (the runtime's saturating EMPSC does).
+    """
 
     def __init__(self, law: Law, problem: MPQP, params: PaperAParameters) -> None:
         self.law = law
@@ -92,7 +96,7 @@ class _MPCSpeedController:
         if z is None:
             raise SigmaOutOfRangeError(
                 f"the law has no solution at σ = {np.array2string(sigma, precision=6)}, inside its box: "
-                "the partition does not cover the parameter set there"
+                "a hole in the explicit partition, or the online solver did not converge"
             )
         self.last_sigma, self.last_z = sigma, np.asarray(z, dtype=float)
         # the QP meets the current limits to its tolerance; the clip makes them exact for the drive
