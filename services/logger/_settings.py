@@ -26,3 +26,9 @@ ROTATED_NAME = "{stem}-{index:04d}{suffix}"
 #: Seconds between two progress lines of the logger node, and between two looks at the writer clock.
 REPORT_PERIOD_S = 5.0
 TICK_S = 0.05
+
+#: A re-run controller's i_q_ref differing from the logged one by more than this (A) is a divergence.
+REPLAY_TOLERANCE_A = 1e-9
+#: ``replay --publish`` waits this long (s) for a subscriber before it starts the session's clock.
+PUBLISH_MATCH_TIMEOUT_S = 5.0
+PUBLISH_MATCH_POLL_S = 0.01

@@ -37,14 +37,22 @@ class McapSessionReader:
         if not self.paths or missing:
             raise FileNotFoundError(f"no MCAP session at {missing or 'an empty list'}")
 
-    def messages(self, topics: Iterable[str] | None = None) -> Iterator[LoggedMessage]:
-        """Every message, file by file in log-time order, decoded with the bus codec."""
+    def records(self, topics: Iterable[str] | None = None) -> Iterator[tuple[str, int, bytes]]:
+        """``(topic, log_time, bytes)`` of every message as recorded, file by file in log-time order."""
         topics = None if topics is None else list(topics)
         for path in self.paths:
             with path.open("rb") as stream:
                 for _, channel, record in make_reader(stream).iter_messages(topics=topics):
-                    message = decode_key(channel.topic, record.data)
-                    yield LoggedMessage(channel.topic, record.log_time, message)
+                    yield channel.topic, record.log_time, record.data
+
+    def messages(self, topics: Iterable[str] | None = None) -> Iterator[LoggedMessage]:
+        """Every message, decoded with the bus codec."""
+        for topic, log_time, data in self.records(topics):
+            yield LoggedMessage(topic, log_time, decode_key(topic, data))
+
+    def topics(self) -> list[str]:
+        """The topics of the session, sorted."""
+        return sorted(self.topic_counts())
 
     def topic_counts(self) -> dict[str, int]:
         """Messages per topic over all files, from the files' statistics."""

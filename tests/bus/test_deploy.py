@@ -160,8 +160,10 @@ def test_mutual_tls_and_the_acl_limit_each_node_to_its_own_keys(tls):
         runtime.declare_subscriber("empc/drives/d1/measurement", heard["runtime"])
         synthesis.declare_queryable("empc/artefacts/**", lambda query: query.reply(query.key_expr, b"law"))
         alive = []
-        emulator.liveliness().declare_subscriber(liveliness_selector("d1"),
-                                                 lambda sample: alive.append(str(sample.key_expr)))
+        # history: tokens declared before this subscription reached the router are reported too.
+        emulator.liveliness().declare_subscriber(
+            liveliness_selector("d1"), lambda sample: alive.append(str(sample.key_expr)), history=True
+        )
         token = runtime.liveliness().declare_token(liveliness_key("d1", "runtime"))
 
         expected = {
@@ -191,7 +193,7 @@ def test_mutual_tls_and_the_acl_limit_each_node_to_its_own_keys(tls):
         assert [p for p in heard["emulator"].payloads if "forged" in p and "emulator" not in p] == []
         assert [p for p in heard["runtime"].payloads if "forged" in p and "runtime" not in p] == []
 
-        wait_for(lambda: alive == ["empc/drives/d1/alive/runtime"], DELIVERY_TIMEOUT_S,
+        wait_for(lambda: "empc/drives/d1/alive/runtime" in alive, DELIVERY_TIMEOUT_S,
                  "the emulator to see the runtime's liveliness token")
         token.undeclare()
         replies = list(runtime.get("empc/artefacts/pmsm-empsc/1", timeout=QUERY_TIMEOUT_S))
