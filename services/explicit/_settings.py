@@ -52,7 +52,10 @@ class SolverSettings:
 TREE_VERTEX_TOL = 1e-9
 #: A region cut by a split hyperplane whose part on one side reaches less deep than this (scaled units)
 #: is settled by a Chebyshev LP; deeper parts have an interior point by construction and skip the LP.
-TREE_CLIP_LP_DEPTH = 1e-3
+TREE_CLIP_LP_DEPTH = 1e-6
+#: Eigenvalue of the Gram matrix of the tight unit rows shared by two vertices above which a direction
+#: counts as constrained; two vertices whose shared rows have rank nθ − 1 by this test span an edge.
+TREE_EDGE_RANK_TOL = 1e-12
 #: Facet hyperplanes (unit normals, scaled units) whose coefficients agree to this are one split candidate.
 TREE_PLANE_TOL = 1e-9
 #: Slack of the feasible-set test in C exported in single precision (scaled units): float rounding of θ

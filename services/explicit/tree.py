@@ -15,13 +15,23 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial import HalfspaceIntersection
+from scipy.spatial import HalfspaceIntersection, QhullError
 
-from ._settings import RADIUS_TOL, TREE_PLANE_TOL, TREE_VERTEX_TOL
+from ._settings import (
+    RADIUS_TOL,
+    TREE_CLIP_LP_DEPTH,
+    TREE_EDGE_RANK_TOL,
+    TREE_PLANE_TOL,
+    TREE_VERTEX_TOL,
+)
 from .polytope import chebyshev, normalise
 
 #: Entries of the (vertices × candidate hyperplanes) matrix scored at once; bounds the builder's memory.
 _SCORE_CHUNK = 4_000_000
+#: Candidate planes scored exactly at a node; more are first ranked by a cheap proxy (see _score).
+_SCORED_CANDIDATES = 48
+#: Fixed irrational weights that project a rounded point to one number (see _unique_points).
+_HASH = np.sqrt(np.array([2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37, 41, 43, 47, 53, 59, 61, 67, 71], float))
 
 
 def _leaf(law: int) -> int:
@@ -188,13 +198,18 @@ def _compile_locate(ntheta: int, nodes: tuple, root: int) -> Callable[[Sequence[
 
 @dataclass
 class _Piece:
-    """The part of one region inside the current node's cell, in scaled coordinates."""
+    """The part of one region inside the current node's cell, in scaled coordinates.
+
+    ``vertices`` holds every vertex of the piece, and possibly a few more of its boundary points (see
+    :func:`_clip`); ``tight[i, j]`` says that row j of (A, b) holds with equality at vertices[i].
+    """
 
     region: int
     law: int
     A: np.ndarray
     b: np.ndarray
     vertices: np.ndarray
+    tight: np.ndarray
     planes: np.ndarray
 
 
@@ -204,17 +219,77 @@ def _polytope_vertices(A: np.ndarray, b: np.ndarray, centre: np.ndarray) -> np.n
         # Qhull needs two dimensions; an interval's end points are its tightest rows.
         a = A[:, 0]
         return np.array([[np.max(b[a < 0] / a[a < 0])], [np.min(b[a > 0] / a[a > 0])]])
-    return HalfspaceIntersection(np.hstack([A, -b[:, None]]), centre).intersections
+    halfspaces = np.hstack([A, -b[:, None]])
+    try:
+        return HalfspaceIntersection(halfspaces, centre).intersections
+    except QhullError:
+        # Nearly coincident facets defeat Qhull's exact merging; joggling moves the vertices by
+        # ~1e-11, far below the tolerances that use them, and always succeeds.
+        return HalfspaceIntersection(halfspaces, centre, qhull_options="QJ").intersections
+
+
+def _unique_points(points: np.ndarray, tight: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Points that coincide to TREE_VERTEX_TOL merged into one, their tight sets united.
+
+    A degenerate vertex comes out of Qhull once per simplicial facet and out of :func:`_clip` once
+    per edge that reaches it; without merging the copies would multiply at every level.
+    """
+    # A 1-D unique over a projection of the rounded points is much cheaper than a row-wise unique;
+    # distinct grid points collide on it only with probability zero.
+    keys = np.round(points / TREE_VERTEX_TOL) @ _HASH[: points.shape[1]]
+    order = np.argsort(keys, kind="stable")
+    keys = keys[order]
+    starts = np.flatnonzero(np.concatenate([[True], keys[1:] != keys[:-1]]))
+    if starts.size == points.shape[0]:
+        return points, tight
+    return points[order[starts]], np.logical_or.reduceat(tight[order], starts, axis=0)
 
 
 def _clip(piece: _Piece, a: np.ndarray, c: float) -> _Piece | None:
-    """piece ∩ {aᵀs ≤ c}, or None when that part has no interior (Chebyshev radius ≤ RADIUS_TOL)."""
+    """piece ∩ {aᵀs ≤ c}, or None when that part has no interior.
+
+    The new vertices are found without vertex enumeration: they are the old vertices on the kept side
+    and the crossings of the plane with the edges between a kept and a cut vertex. Two vertices of a
+    polytope in R^n are joined by an edge exactly when their common tight rows have rank n − 1. Where
+    the rank test is in doubt it errs towards "edge": a non-edge only adds a boundary point that is no
+    vertex, which is harmless, because the pieces' points are only used for the extremes of linear
+    functions, and those are attained at vertices.
+    """
+    slack = piece.vertices @ a - c
+    depth = -float(slack.min())
+    if depth <= RADIUS_TOL:
+        # The part lies within a slab of width `depth` along a, so no ball of radius RADIUS_TOL fits.
+        return None
     A = np.vstack([piece.A, a])
     b = np.append(piece.b, c)
-    centre, radius = chebyshev(A, b)
-    if centre is None or radius <= RADIUS_TOL:
-        return None
-    return _Piece(piece.region, piece.law, A, b, _polytope_vertices(A, b, centre), piece.planes)
+    if depth <= TREE_CLIP_LP_DEPTH:
+        # A shallow cap may be a sliver in every direction: the Chebyshev LP settles it.
+        _, radius = chebyshev(A, b)
+        if radius <= RADIUS_TOL:
+            return None
+    kept = slack < -TREE_VERTEX_TOL
+    on = ~kept & (slack <= TREE_VERTEX_TOL)
+    cut = slack > TREE_VERTEX_TOL
+    # Counting shared rows as a float32 product uses BLAS; the counts stay exact far beyond any row count.
+    shared = piece.tight[kept].astype(np.float32) @ piece.tight[cut].T.astype(np.float32)
+    i, j = np.nonzero(shared >= a.size - 1)
+    inner, outer = np.flatnonzero(kept)[i], np.flatnonzero(cut)[j]
+    if a.size > 1 and inner.size:
+        # An edge needs n − 1 *independent* shared rows: at a degenerate vertex many rows are tight and
+        # dependent, and the pairs they join are mostly not edges. rank(A_S) ≥ n − 1 exactly when the
+        # Gram matrix A_Sᵀ A_S has at most one zero eigenvalue.
+        common = (piece.tight[inner] & piece.tight[outer]).astype(float)
+        outer_products = (piece.A[:, :, None] * piece.A[:, None, :]).reshape(piece.A.shape[0], -1)
+        gram = (common @ outer_products).reshape(-1, a.size, a.size)
+        edge = np.linalg.eigvalsh(gram)[:, 1] > TREE_EDGE_RANK_TOL
+        inner, outer = inner[edge], outer[edge]
+    weight = (slack[inner] / (slack[inner] - slack[outer]))[:, None]
+    crossings = piece.vertices[inner] + weight * (piece.vertices[outer] - piece.vertices[inner])
+    points = np.vstack([piece.vertices[kept], piece.vertices[on], crossings])
+    tight = np.vstack([piece.tight[kept], piece.tight[on], piece.tight[inner] & piece.tight[outer]])
+    on_plane = np.concatenate([np.zeros(kept.sum(), bool), np.ones(on.sum() + inner.size, bool)])
+    points, tight = _unique_points(points, np.hstack([tight, on_plane[:, None]]))
+    return _Piece(piece.region, piece.law, A, b, points, tight, piece.planes)
 
 
 def _canonical_planes(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -241,36 +316,47 @@ class _Split:
     right: list[_Piece]
 
 
+def _balance(left: np.ndarray, right: np.ndarray, law_starts: np.ndarray) -> tuple[np.ndarray, ...]:
+    """For (pieces × candidates) side masks: the larger law count of the two sides, the larger piece
+    count, and the number of pieces on both sides; invalid candidates (a side empty) score the maximum."""
+    valid = left.any(axis=0) & right.any(axis=0)
+    laws_left = np.logical_or.reduceat(left, law_starts, axis=0).sum(axis=0)
+    laws_right = np.logical_or.reduceat(right, law_starts, axis=0).sum(axis=0)
+    worst = np.where(valid, np.maximum(laws_left, laws_right), np.iinfo(np.int64).max)
+    # When many regions share few laws, the law counts tie over many planes; balancing the pieces
+    # then keeps the depth logarithmic in the regions instead of peeling one region at a time.
+    worst_pieces = np.maximum(left.sum(axis=0), right.sum(axis=0))
+    return worst, worst_pieces, (left & right).sum(axis=0), valid
+
+
 def _score(pieces: list[_Piece], candidates: np.ndarray, normals: np.ndarray, offsets: np.ndarray) -> int:
     """The candidate plane that minimises the larger number of distinct laws on a side, then the
     larger number of pieces on a side, then the straddling pieces; −1 when no candidate has pieces on
     both sides."""
+    laws = np.array([p.law for p in pieces])
+    law_starts = np.flatnonzero(np.concatenate([[True], laws[1:] != laws[:-1]]))
+    if candidates.size > _SCORED_CANDIDATES:
+        # The exact score costs (all vertices × candidates); a proxy that puts each piece on the side
+        # of its vertex mean costs (pieces × candidates) and picks the few worth scoring exactly.
+        means = np.array([p.vertices.mean(axis=0) for p in pieces])
+        below = means @ normals[candidates].T <= offsets[candidates]
+        worst, worst_pieces, _, valid = _balance(below, ~below, law_starts)
+        if valid.any():
+            order = np.lexsort((candidates, worst_pieces, worst))[:_SCORED_CANDIDATES]
+            candidates = candidates[np.sort(order)]
     vertices = np.vstack([p.vertices for p in pieces])
     counts = np.array([p.vertices.shape[0] for p in pieces])
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    laws = np.array([p.law for p in pieces])
-    law_starts = np.flatnonzero(np.concatenate([[True], laws[1:] != laws[:-1]]))
     best_key: tuple[int, int, int, int] | None = None
     best = -1
     chunk = max(1, _SCORE_CHUNK // vertices.shape[0])
     for lo in range(0, candidates.size, chunk):
         cand = candidates[lo:lo + chunk]
         slack = vertices @ normals[cand].T - offsets[cand]
-        high = np.maximum.reduceat(slack, starts, axis=0)
-        low = np.minimum.reduceat(slack, starts, axis=0)
-        right = high > TREE_VERTEX_TOL
-        left = (low < -TREE_VERTEX_TOL) | ~right
-        valid = left.any(axis=0) & right.any(axis=0)
-        if not valid.any():
-            continue
-        laws_left = np.logical_or.reduceat(left, law_starts, axis=0).sum(axis=0)
-        laws_right = np.logical_or.reduceat(right, law_starts, axis=0).sum(axis=0)
-        worst = np.where(valid, np.maximum(laws_left, laws_right), np.iinfo(np.int64).max)
-        # When many regions share few laws, the law counts tie over many planes; balancing the
-        # pieces then keeps the depth logarithmic in the regions instead of peeling one at a time.
-        worst_pieces = np.maximum(left.sum(axis=0), right.sum(axis=0))
-        straddling = (left & right).sum(axis=0)
-        i = int(np.lexsort((np.arange(cand.size), straddling, worst_pieces, worst))[0])
+        right = np.maximum.reduceat(slack, starts, axis=0) > TREE_VERTEX_TOL
+        left = (np.minimum.reduceat(slack, starts, axis=0) < -TREE_VERTEX_TOL) | ~right
+        worst, worst_pieces, straddling, valid = _balance(left, right, law_starts)
+        i = int(np.lexsort((cand, straddling, worst_pieces, worst))[0])
         key = (int(worst[i]), int(worst_pieces[i]), int(straddling[i]), int(cand[i]))
         if valid[i] and (best_key is None or key < best_key):
             best_key, best = key, int(cand[i])
@@ -288,7 +374,7 @@ def _split(pieces: list[_Piece], plane: int, normals: np.ndarray, offsets: np.nd
         elif slack.min() >= -TREE_VERTEX_TOL:
             right.append(piece)
         else:
-            # Vertices on both sides: the LP decides whether each part is more than a sliver.
+            # Vertices strictly on both sides: each part is clipped, and dropped if a sliver.
             for side, part in ((left, _clip(piece, a, c)), (right, _clip(piece, -a, -c))):
                 if part is not None:
                     side.append(part)
@@ -303,7 +389,11 @@ def _scaling(vertices: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     return 0.5 * (hi + lo), np.where(half > 0, half, 1.0)
 
 
-def _region_interior_point(A: np.ndarray, b: np.ndarray, index: int) -> np.ndarray:
+def _region_interior_point(A: np.ndarray, b: np.ndarray, index: int, hint: np.ndarray | None) -> np.ndarray:
+    if hint is not None:
+        hint = np.asarray(hint, dtype=float).reshape(-1)
+        if np.all(A @ hint < b):
+            return hint
     An, bn, consistent = normalise(A, b)
     centre, radius = chebyshev(An, bn)
     if not consistent or centre is None or radius <= 0:
@@ -317,6 +407,7 @@ def build_tree(
     law_of_region: np.ndarray,
     n_laws: int,
     *,
+    centres: Sequence[np.ndarray] | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> SearchTree:
     """Search tree locating the law of θ over a partition into bounded regions {θ : A_r θ ≤ b_r}.
@@ -330,6 +421,9 @@ def build_tree(
         Index in [0, n_laws) of the applied law of each region.
     n_laws:
         Number of distinct laws.
+    centres:
+        Optionally a point strictly inside each region (the solver's Chebyshev centres); it saves one
+        LP per region. A point that is not strictly inside is ignored.
     progress:
         Called as ``progress(nodes_done, nodes_open)`` after every node (internal or leaf).
 
@@ -348,7 +442,13 @@ def build_tree(
     As = [np.atleast_2d(np.asarray(A, dtype=float)) for A in region_A]
     bs = [np.asarray(b, dtype=float).reshape(-1) for b in region_b]
     ntheta = As[0].shape[1]
-    interior = [_region_interior_point(A, b, r) for r, (A, b) in enumerate(zip(As, bs, strict=True))]
+    if centres is not None and len(centres) != n_regions:
+        raise ValueError("centres must give one point per region")
+    hints = [None] * n_regions if centres is None else centres
+    interior = [
+        _region_interior_point(A, b, r, hint)
+        for r, (A, b, hint) in enumerate(zip(As, bs, hints, strict=True))
+    ]
     centre, half = _scaling(
         [_polytope_vertices(A, b, x) for A, b, x in zip(As, bs, interior, strict=True)]
     )
@@ -364,12 +464,23 @@ def build_tree(
     pieces = []
     for r, (A, b) in enumerate(scaled):
         vertices = _polytope_vertices(A, b, (interior[r] - centre) / half)
+        vertices, tight = _unique_points(vertices, np.abs(vertices @ A.T - b) <= TREE_VERTEX_TOL)
         # A facet holds at least nθ vertices; redundant rows (touching at most a lower face) are
         # dropped from the candidates, which the solver's irredundant regions never have anyway.
         on_row = np.abs(vertices @ A.T - b) <= RADIUS_TOL
         facet = np.count_nonzero(on_row, axis=0) >= ntheta
         planes = np.unique(plane_of_row[bounds[r]:bounds[r + 1]][facet])
-        pieces.append(_Piece(r, int(law_of_region[r]), A, b, vertices, planes))
+        pieces.append(_Piece(r, int(law_of_region[r]), A, b, vertices, tight, planes))
+    # Only a facet between regions of different laws can be worth a test: wherever two laws meet in
+    # a cell they meet across such a facet, and it has pieces on both of its sides. Facets on the
+    # boundary of F and between regions of one law are dropped, which shrinks the scoring work.
+    plane_laws: dict[int, set[int]] = {}
+    for piece in pieces:
+        for plane in piece.planes.tolist():
+            plane_laws.setdefault(plane, set()).add(piece.law)
+    separating = {plane for plane, laws in plane_laws.items() if len(laws) > 1}
+    for piece in pieces:
+        piece.planes = np.array([p for p in piece.planes.tolist() if p in separating], dtype=np.int64)
 
     node_normal: list[np.ndarray] = []
     node_offset: list[float] = []
