@@ -107,10 +107,10 @@ def ours_job(problem: dict, points: np.ndarray, time_limit: float, outputs: Sequ
     law = solve(mpqp, outputs=outputs, settings=settings)
     seconds = time.perf_counter() - start
     result = {"regions": law.n_regions, "laws": law.n_laws, "depth": law.depth, "seconds": seconds,
-              "values": law.evaluate(np.asarray(points, dtype=float).reshape(len(points), -1))}
+              "values": law.evaluate(np.asarray(points, dtype=float).reshape(-1, mpqp.ntheta))}
     if centres:
         chosen = law.regions[:: max(1, len(law.regions) // centres)][:centres]
-        cpoints = np.array([r.center for r in chosen]).reshape(len(chosen), -1)
+        cpoints = np.array([r.center for r in chosen]).reshape(-1, mpqp.ntheta)
         result["centre_points"] = cpoints
         result["centre_values"] = law.evaluate(cpoints)
     return result
@@ -133,7 +133,7 @@ def _worker_main(conn: Any) -> None:  # pragma: no cover - runs in the child
         try:
             result = JOBS[name](**kwargs)
         except Exception as exc:  # reported to the parent, which records it per problem
-            result = {"error": f"{type(exc).__name__}: {exc}"}
+            result = {"error": f"{type(exc).__name__}: {str(exc).splitlines()[0][:300] if str(exc) else ''}"}
         conn.send(result)
 
 
@@ -161,7 +161,7 @@ class TimedWorker:
         if self._conn.poll(timeout):
             try:
                 return self._conn.recv()
-            except EOFError:
+            except (EOFError, ConnectionResetError):
                 self.close()
                 return {"error": "worker died"}
         self.kill()

@@ -6,7 +6,7 @@ the parameter set), so it can judge the explicit solver without sharing its code
     minimise  ½ zᵀ H z + (f + F θ)ᵀ z   subject to   A z ≤ b + B θ
 
 * :func:`solve_qp` returns z*(θ) (or None when piqp reports the QP primal infeasible), polished
-  by one exact equality-constrained solve on piqp's active set when that passes the KKT check.
+  by exact equality-constrained solves on piqp's active set when that lowers the KKT residual.
 * :func:`feasibility_margin` is an LP (HiGHS) that says how far θ is from the boundary of the
   feasible parameter set, so that tests can skip points where "feasible" is a matter of rounding.
 * :func:`kkt_residual` certifies that a candidate z is optimal: primal infeasibility, and the
@@ -26,8 +26,6 @@ import scipy.optimize
 PIQP_EPS = 1e-11
 #: Slack (relative to the row scale) under which a row counts as active when polishing and certifying.
 ACTIVE_SLACK = 1e-7
-#: A KKT residual below this (relative) accepts the polished z.
-POLISH_TOL = 1e-9
 
 
 @dataclass(frozen=True)
@@ -121,21 +119,31 @@ def kkt_residual(problem, theta: np.ndarray, z: np.ndarray) -> float:
     return max(primal, float(stationarity) / gscale)
 
 
-def _polish(problem, theta: np.ndarray, qp: QPData, z: np.ndarray) -> np.ndarray:
-    """Solve the KKT equations exactly on piqp's active set; keep the result only if it certifies."""
+def _polish(problem, theta: np.ndarray, qp: QPData, z: np.ndarray, lam: np.ndarray) -> np.ndarray:
+    """Solve the KKT equations exactly on candidate active sets read from piqp's z and multipliers.
+
+    Candidates: rows whose multiplier exceeds their slack (complementarity), and rows within
+    ``ACTIVE_SLACK`` or 1e-5 of active. A candidate replaces z only when its KKT residual
+    (:func:`kkt_residual`) is smaller than z's own, so polishing never makes the answer worse.
+    """
     if not qp.G.shape[0]:
         return np.linalg.solve(qp.H, -qp.q)
     scale = _row_scale(qp.G, qp.h)
-    active = np.flatnonzero((qp.h - qp.G @ z) / scale <= ACTIVE_SLACK)
+    slack = (qp.h - qp.G @ z) / scale
     nz = qp.H.shape[0]
-    GA = qp.G[active]
-    kkt = np.block([[qp.H, GA.T], [GA, np.zeros((active.size, active.size))]])
-    rhs = np.concatenate([-qp.q, qp.h[active]])
-    sol = np.linalg.lstsq(kkt, rhs, rcond=None)[0]
-    candidate = sol[:nz]
-    if kkt_residual(problem, theta, candidate) <= min(POLISH_TOL, kkt_residual(problem, theta, z)):
-        return candidate
-    return z
+    best, best_residual = z, kkt_residual(problem, theta, z)
+    candidates = {tuple(np.flatnonzero(lam * scale > np.maximum(slack, 0.0)))}
+    candidates |= {tuple(np.flatnonzero(slack <= tol)) for tol in (ACTIVE_SLACK, 1e-5)}
+    for active in candidates:
+        active = np.array(active, dtype=int)
+        GA = qp.G[active]
+        kkt = np.block([[qp.H, GA.T], [GA, np.zeros((active.size, active.size))]])
+        rhs = np.concatenate([-qp.q, qp.h[active]])
+        candidate = np.linalg.lstsq(kkt, rhs, rcond=None)[0][:nz]
+        residual = kkt_residual(problem, theta, candidate)
+        if residual < best_residual:
+            best, best_residual = candidate, residual
+    return best
 
 
 def solve_qp(problem, theta: np.ndarray, oracle: PiqpOracle | None = None) -> np.ndarray | None:
@@ -148,12 +156,12 @@ def solve_qp(problem, theta: np.ndarray, oracle: PiqpOracle | None = None) -> np
     if not in_parameter_set(problem, theta):
         return None
     qp = qp_at(problem, theta)
-    status, z, _ = (oracle or _DEFAULT).solve(qp)
+    status, z, lam = (oracle or _DEFAULT).solve(qp)
     if status == "PIQP_PRIMAL_INFEASIBLE":
         return None
     if z is None:
         raise RuntimeError(f"piqp did not solve the QP at θ={theta.tolist()}: {status}")
-    return _polish(problem, theta, qp, z)
+    return _polish(problem, theta, qp, z, lam)
 
 
 def feasibility_margin(problem, theta: np.ndarray) -> float:
