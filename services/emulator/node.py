@@ -1,0 +1,344 @@
+"""The plant-emulator node: the PMSM drive of services.plants behind the bus.
+
+Each control period k it publishes the measurement of the drive at t_k, obtains the command for it,
+advances the drive one period with it (services.plants.PMSMDrive.step) and publishes the truth batch
+of that period. The ordering is services.control.simulation.run_scenario's, so a lockstep session
+reproduces an offline run of the same controller.
+
+- **lockstep**: the period waits for the command answering measurement k (up to a timeout), so the
+  run is deterministic and goes as fast as the loop allows;
+- **realtime**: periods start on a wall-clock grid of T_s; the command must arrive within one period
+  of the measurement, or the period is a deadline miss and the previous command is held. A period the
+  emulator itself starts late (its physics or the OS) is an overrun, counted apart.
+
+Safety: after SAFE_AFTER_PERIODS periods without a command, or as soon as the runtime's liveliness
+token goes, the drive is driven with i_q_ref = 0 and the status says why; the first command to
+arrive afterwards (from a runtime whose token is back) resumes the loop.
+"""
+
+from __future__ import annotations
+
+import json
+import queue
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import zenoh
+
+from services.bus import (
+    Channel,
+    Command,
+    DecodeError,
+    Measurement,
+    Status,
+    Truth,
+    decode,
+    drive_key,
+    encode,
+    liveliness_key,
+)
+from services.emulator._settings import (
+    LATENCY_WINDOW,
+    LOCKSTEP_COMMAND_TIMEOUT_S,
+    NODE_NAME,
+    OVERRUN_FRACTION,
+    SAFE_AFTER_PERIODS,
+    SPIN_BEFORE_TICK_S,
+    START_SETTLE_S,
+    START_TIMEOUT_S,
+    STATUS_EVERY_PERIODS,
+)
+from services.plants import PMSMDrive, TruthBatch
+from services.runtime.process import latency_percentiles
+
+#: Why a lockstep emulator gives up at start.
+NO_RUNTIME = "no runtime came within the start timeout"
+#: Put into the command queue when the runtime's token goes, to cut a lockstep wait short.
+_TOKEN_GONE = object()
+
+
+@dataclass
+class EmulatorOptions:
+    """How the emulator runs."""
+
+    mode: str = "lockstep"  # or "realtime"
+    duration: float | None = None  # simulated seconds; None: until stopped
+    safe_after: int = SAFE_AFTER_PERIODS
+    command_timeout: float = LOCKSTEP_COMMAND_TIMEOUT_S
+    start_timeout: float = START_TIMEOUT_S
+    express: bool = False
+    busy_wait: bool = False
+    truth: bool = True
+    status_every: int = STATUS_EVERY_PERIODS
+
+
+def truth_message(seq: int, batch: TruthBatch) -> Truth:
+    """The bus message of one period's truth batch."""
+    return Truth(
+        seq=seq,
+        t=batch.t.tolist(),
+        theta_e=batch.theta_e.tolist(),
+        omega_m=batch.omega_m.tolist(),
+        tau_m=batch.tau_m.tolist(),
+        i_abc=[tuple(row) for row in batch.i_abc.tolist()],
+        i_dq=[tuple(row) for row in batch.i_dq.tolist()],
+    )
+
+
+class EmulatorNode:
+    """One emulated drive on the bus; :meth:`run` until the duration is over or ``stop`` is set."""
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        drive_id: str,
+        drive: PMSMDrive,
+        options: EmulatorOptions,
+        report: Callable[[str], None] = print,
+    ) -> None:
+        self.session = session
+        self.drive_id = drive_id
+        self.drive = drive
+        self.options = options
+        self.report = report
+        self._commands: queue.SimpleQueue = queue.SimpleQueue()
+        self._runtime_alive = threading.Event()
+        self._status_seq = 0
+        self._loop_started = 0.0
+        self.state = "starting"
+        self.reason = ""
+        self.period = 0
+        self.last_command_period = -1
+        self.consecutive_misses = 0
+        self._published_at = 0  # perf_counter_ns of the current measurement's publication
+        self.latencies: deque[int] = deque(maxlen=LATENCY_WINDOW)
+        self.counts = {
+            "commands": 0,
+            "misses": 0,
+            "late": 0,
+            "duplicates": 0,
+            "safe_commands": 0,
+            "saturated_commands": 0,
+            "safe_entries": 0,
+            "safe_periods": 0,
+            "overruns": 0,
+            "undecodable": 0,
+        }
+
+    # ----------------------------------------------------------------- bus callbacks
+    def _on_command(self, sample: zenoh.Sample) -> None:
+        received = time.perf_counter_ns()
+        try:
+            command = decode(sample.payload.to_bytes(), Command)
+        except DecodeError:
+            self.counts["undecodable"] += 1
+            return
+        self._commands.put((received, command))
+
+    def _on_token(self, sample: zenoh.Sample) -> None:
+        if sample.kind == zenoh.SampleKind.PUT:
+            self._runtime_alive.set()
+        else:
+            self._runtime_alive.clear()
+            self._commands.put(_TOKEN_GONE)
+
+    # ----------------------------------------------------------------- one period
+    def _await_command(self, k: int, deadline: float) -> Command | None:
+        """The command answering measurement k, if it arrives before ``deadline`` (perf_counter s)."""
+        while True:
+            remaining = deadline - time.perf_counter()
+            try:
+                item = self._commands.get(timeout=remaining) if remaining > 0 else self._commands.get_nowait()
+            except queue.Empty:
+                return None
+            if item is _TOKEN_GONE:
+                if not self._runtime_alive.is_set():
+                    return None
+                continue
+            received, command = item
+            if command.measurement_seq == k:
+                self.latencies.append(received - self._published_at)
+                return command
+            if command.measurement_seq < k:
+                self.counts["late"] += 1  # answered a period that is over: ignored, as the spec says
+            else:
+                self.counts["duplicates"] += 1  # cannot answer a measurement not yet sent: not ours
+
+    def _enter_safe(self, reason: str) -> None:
+        if self.state != "safe":
+            self.state, self.reason = "safe", reason
+            self.counts["safe_entries"] += 1
+            self.report(f"emulator: SAFE at period {self.period}: {reason}")
+            self._publish_status()
+
+    def _resume(self) -> None:
+        self.state, self.reason = "ok", "runtime commands arriving"
+        self.report(f"emulator: resumed at period {self.period}")
+        self._publish_status()
+
+    def _choose_command(self, command: Command | None, held: float) -> float:
+        """i_q_ref for this period, with the safety rules of the module docstring."""
+        if command is not None:
+            self.counts["commands"] += 1
+            self.counts["safe_commands"] += int(command.safe)
+            self.counts["saturated_commands"] += int(command.saturated)
+            self.last_command_period = self.period
+            self.consecutive_misses = 0
+            if self.state != "ok" and self._runtime_alive.is_set():
+                self._resume()
+        else:
+            self.counts["misses"] += 1
+            self.consecutive_misses += 1
+            if self.consecutive_misses >= self.options.safe_after:
+                self._enter_safe(f"no command for {self.consecutive_misses} periods")
+        if not self._runtime_alive.is_set():
+            self._enter_safe("runtime liveliness token gone")
+        if self.state == "safe":
+            self.counts["safe_periods"] += 1
+            return 0.0
+        return command.i_q_ref if command is not None else held
+
+    # ----------------------------------------------------------------- status
+    def status(self) -> Status:
+        p50, p99 = latency_percentiles(self.latencies)
+        counters = {
+            **{k: float(v) for k, v in self.counts.items()},
+            "period": float(self.period),
+            "last_command_period": float(self.last_command_period),
+            "consecutive_misses": float(self.consecutive_misses),
+            "sim_time": float(self.drive.sample.t),
+            # wall-clock time of the loop so far: periods / wall_s is the loop's rate
+            "wall_s": time.perf_counter() - self._loop_started if self._loop_started else 0.0,
+        }
+        return Status(
+            seq=self._status_seq,
+            node=NODE_NAME,
+            state=self.state,
+            reason=self.reason,
+            period=self.drive.T_s,
+            latency_p50=p50,
+            latency_p99=p99,
+            misses=self.counts["misses"],
+            counters=counters,
+        )
+
+    def _publish_status(self) -> Status:
+        status = self.status()
+        self._status_seq += 1
+        self._status_pub.put(encode(status))
+        return status
+
+    # ----------------------------------------------------------------- lifetime
+    def _declare(self) -> None:
+        o = self.options
+        block = zenoh.CongestionControl.BLOCK
+        self._measurement_pub = self.session.declare_publisher(
+            drive_key(self.drive_id, Channel.MEASUREMENT),
+            express=o.express,
+            congestion_control=block,
+            priority=zenoh.Priority.REAL_TIME,
+        )
+        self._truth_pub = self.session.declare_publisher(
+            drive_key(self.drive_id, Channel.TRUTH), congestion_control=block
+        )
+        self._status_pub = self.session.declare_publisher(drive_key(self.drive_id, Channel.STATUS))
+        self._command_sub = self.session.declare_subscriber(
+            drive_key(self.drive_id, Channel.COMMAND), self._on_command
+        )
+        self._token_sub = self.session.liveliness().declare_subscriber(
+            liveliness_key(self.drive_id, "runtime"), self._on_token, history=True
+        )
+
+    def _wait_for_runtime(self, stop: threading.Event) -> bool:
+        deadline = time.monotonic() + self.options.start_timeout
+        while not self._runtime_alive.wait(0.05):
+            if stop.is_set() or time.monotonic() > deadline:
+                return False
+        # the token came; give the other peers' subscriptions (the logger's) time to arrive too
+        time.sleep(START_SETTLE_S)
+        return True
+
+    def run(self, stop: threading.Event) -> dict:
+        """Run the loop; returns the final counters (also published as the last status)."""
+        self._declare()
+        o = self.options
+        T_s = self.drive.T_s
+        n = None if o.duration is None else int(round(o.duration / T_s))
+        self._publish_status()
+        if not self._wait_for_runtime(stop):
+            self.state, self.reason = "safe", "no runtime liveliness token at start"
+            self._publish_status()
+            if o.mode == "lockstep":
+                return self._finish(NO_RUNTIME)
+        else:
+            self.state, self.reason = "ok", ""
+        self.report(
+            f"emulator: running drive {self.drive_id} in {o.mode} mode"
+            + (f" for {n} periods" if n is not None else "")
+        )
+        started = self._loop_started = time.perf_counter()
+        tick = started
+        sample = self.drive.sample
+        held = 0.0
+        measurement_pub, truth_pub = self._measurement_pub.put, self._truth_pub.put
+        k = 0
+        while (n is None or k < n) and not stop.is_set():
+            self.period = k
+            if o.mode == "realtime":
+                tick = self._pace(tick, T_s)
+            m = Measurement(
+                seq=k,
+                t=sample.t,
+                theta_e=sample.theta_e,
+                omega_m=sample.omega_m,
+                i_dq=(sample.i_d, sample.i_q),
+            )
+            data = encode(m)
+            self._published_at = time.perf_counter_ns()
+            measurement_pub(data)
+            if o.mode == "realtime" or self.state == "safe":
+                deadline = self._published_at * 1e-9 + T_s
+            else:
+                deadline = self._published_at * 1e-9 + o.command_timeout
+            command = self._await_command(k, deadline)
+            held = self._choose_command(command, held)
+            sample, batch = self.drive.step(held)
+            if o.truth:
+                truth_pub(encode(truth_message(k, batch)))
+            k += 1
+            if k % o.status_every == 0:
+                self._publish_status()
+        self.period = k
+        elapsed = time.perf_counter() - started
+        return self._finish("duration reached" if n is not None and k >= n else "stopped by signal", elapsed)
+
+    def _pace(self, tick: float, T_s: float) -> float:
+        """Wait for the next tick of the wall-clock grid; returns the tick of this period."""
+        now = time.perf_counter()
+        if now - tick > OVERRUN_FRACTION * T_s:
+            self.counts["overruns"] += 1
+            return now + T_s  # re-anchor: this period starts now, the next one T_s later
+        if not self.options.busy_wait and tick - now > SPIN_BEFORE_TICK_S:
+            time.sleep(tick - now - SPIN_BEFORE_TICK_S)
+        while time.perf_counter() < tick:
+            pass
+        return tick + T_s
+
+    def _finish(self, why: str, elapsed: float = 0.0) -> dict:
+        self.state, self.reason = "stopped", why
+        final = self._publish_status()
+        summary = {
+            "reason": why,
+            **final.counters,
+            "latency_p50": final.latency_p50,
+            "latency_p99": final.latency_p99,
+            "wall_s": elapsed,
+            "periods_per_s": self.period / elapsed if elapsed > 0 else None,
+        }
+        self._token_sub.undeclare()
+        self._command_sub.undeclare()
+        self.report("emulator: done " + json.dumps(summary))
+        return summary

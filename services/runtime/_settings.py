@@ -1,0 +1,34 @@
+"""Every constant of the runtime node in one place."""
+
+from __future__ import annotations
+
+import math
+
+#: Node name: in status messages and in the liveliness key ``empc/drives/<drive>/alive/runtime``.
+NODE_NAME = "runtime"
+#: Default speed reference of paper A's scenario (rpm); the step is applied at t = 0.
+DEFAULT_SPEED_RPM = 2000.0
+#: How often the node publishes its status when nothing changes (s of wall clock).
+STATUS_PERIOD_S = 0.25
+#: Latencies kept for the percentiles in the status (most recent ones).
+LATENCY_WINDOW = 4096
+#: How long the main thread sleeps between status checks (s).
+TICK_S = 0.05
+
+#: A measurement is rejected (safe command, status "degraded") when a speed exceeds this multiple of
+#: the law's speed range, a current this multiple of the current limit, or the angle leaves
+#: [−THETA_LIMIT, THETA_LIMIT]: such values are sensor faults, not operating points.
+SPEED_LIMIT_FACTOR = 1.5
+CURRENT_LIMIT_FACTOR = 3.0
+THETA_LIMIT = 4.0 * math.pi
+#: The index of x (the measured speed) in σ, paper A (40), whose box range sets the speed limit.
+SIGMA_X_INDEX = 2
+
+#: Suffix of the queryable that swaps the controller: ``empc/drives/<drive>/runtime/swap``.
+SWAP_SUFFIX = "runtime/swap"
+#: Longest time a hot-swap request may take, loading and verifying included (s).
+SWAP_TIMEOUT_S = 60.0
+#: Timeout of an artefact fetched over HTTP or Zenoh (s).
+FETCH_TIMEOUT_S = 30.0
+#: Longest time the node waits for its session to start before giving up (s).
+START_TIMEOUT_S = 30.0

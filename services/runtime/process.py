@@ -1,0 +1,137 @@
+"""Process plumbing: what a node process needs (stop on SIGINT/SIGTERM, print at once, CPU pinning),
+and :class:`Children`, how an orchestrator (the demo, the loop benchmark) runs node processes."""
+
+from __future__ import annotations
+
+import os
+import pathlib
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterable
+
+import numpy as np
+
+from services.bus._settings import LOOPBACK
+
+#: Root of the repository (children run from it, with it importable).
+REPO_ROOT = pathlib.Path(__file__).resolve().parents[2]
+#: Seconds a child gets to exit after SIGTERM before its process group is killed.
+STOP_GRACE_S = 10.0
+#: Polling interval of waits on a child's output (s).
+POLL_S = 0.02
+
+
+def stop_on_signals() -> threading.Event:
+    """An event set by SIGINT or SIGTERM, so a node undeclares its token and says goodbye."""
+    stop = threading.Event()
+    for number in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(number, lambda *_: stop.set())
+    return stop
+
+
+def printer() -> Callable[[str], None]:
+    """Report lines flushed at once: an orchestrating process may be waiting for them."""
+
+    def report(line: str) -> None:
+        print(line, file=sys.stdout, flush=True)
+
+    return report
+
+
+def pin_to_cpu(cpu: int) -> None:
+    """Run this process (every thread) on one CPU only."""
+    os.sched_setaffinity(0, {cpu})
+
+
+class Children:
+    """Child processes of an orchestrator (the demo, the benchmarks): each in its own process group,
+    output to a log file, and every one stopped by :meth:`stop_all` (SIGTERM, then SIGKILL)."""
+
+    def __init__(self, log_dir: pathlib.Path, grace_s: float = STOP_GRACE_S) -> None:
+        self.log_dir = log_dir
+        self.grace_s = grace_s
+        self.children: dict[str, subprocess.Popen] = {}
+        log_dir.mkdir(parents=True, exist_ok=True)
+
+    def start(self, name: str, module: str, *args: str) -> subprocess.Popen:
+        """``python -m module ARGS`` with stdout and stderr in ``log_dir/<name>.log``."""
+        log = self.log(name)
+        with log.open("wb") as stream:
+            child = subprocess.Popen(
+                [sys.executable, "-m", module, *args],
+                cwd=REPO_ROOT,
+                env={**os.environ, "PYTHONPATH": str(REPO_ROOT)},
+                stdout=stream,
+                stderr=subprocess.STDOUT,
+                start_new_session=True,
+            )
+        self.children[name] = child
+        return child
+
+    def log(self, name: str) -> pathlib.Path:
+        return self.log_dir / f"{name}.log"
+
+    def output(self, name: str) -> str:
+        path = self.log(name)
+        return path.read_text(errors="replace") if path.exists() else ""
+
+    def wait_for_line(self, name: str, text: str, timeout: float) -> None:
+        """Until ``text`` appears in the child's log; RuntimeError if it exits or the timeout passes."""
+        deadline = time.monotonic() + timeout
+        child = self.children[name]
+        while text not in self.output(name):
+            if child.poll() is not None:
+                raise RuntimeError(
+                    f"{name} exited with code {child.returncode}:\n{self.output(name)[-2000:]}"
+                )
+            if time.monotonic() > deadline:
+                raise RuntimeError(
+                    f"{name} did not print {text!r} within {timeout:g} s:\n{self.output(name)[-2000:]}"
+                )
+            time.sleep(POLL_S)
+
+    def stop(self, name: str) -> int | None:
+        """SIGTERM, wait, then SIGKILL the process group; returns the exit code."""
+        child = self.children[name]
+        if child.poll() is None:
+            child.send_signal(signal.SIGTERM)
+            try:
+                child.wait(timeout=self.grace_s)
+            except subprocess.TimeoutExpired:
+                os.killpg(child.pid, signal.SIGKILL)
+                child.wait(timeout=self.grace_s)
+        return child.returncode
+
+    def kill(self, name: str) -> None:
+        """SIGKILL (a crash, for the fault tests)."""
+        child = self.children[name]
+        if child.poll() is None:
+            os.killpg(child.pid, signal.SIGKILL)
+            child.wait(timeout=self.grace_s)
+
+    def stop_all(self) -> None:
+        for name in list(self.children):
+            try:
+                self.stop(name)
+            except (ProcessLookupError, subprocess.TimeoutExpired):
+                pass
+
+
+def free_port() -> int:
+    """A TCP port on loopback that was free a moment ago (the rendezvous port of one session)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.bind((LOOPBACK, 0))
+        return sock.getsockname()[1]
+
+
+def latency_percentiles(latencies_ns: Iterable[int]) -> tuple[float | None, float | None]:
+    """(p50, p99) in seconds of latencies given in ns; (None, None) when there are none yet."""
+    values = np.fromiter(latencies_ns, dtype=float) * 1e-9
+    if not values.size:
+        return None, None
+    p50, p99 = np.percentile(values, [50, 99])
+    return float(p50), float(p99)
