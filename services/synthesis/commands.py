@@ -119,7 +119,7 @@ def _compile(args: argparse.Namespace) -> int:
 
 def _compile_local(args: argparse.Namespace, request: dict[str, Any]) -> int:
     from ._settings import VALIDATION_SAMPLES
-    from .pipeline import CompileFailure, SpecError, compile_artefact, prepare, solver_version
+    from .pipeline import CompileFailure, SpecError, compile_artefact, compiler_fingerprint, prepare
 
     store = _store(args)
     try:
@@ -128,7 +128,9 @@ def _compile_local(args: argparse.Namespace, request: dict[str, Any]) -> int:
         for error in exc.errors:
             print(f"empc compile: {'.'.join(map(str, error['loc']))}: {error['msg']}", file=sys.stderr)
         return 2
-    existing = store.find(prepared.name, spec_sha256=prepared.spec_sha256, solver_version=solver_version())
+    existing = store.find(
+        prepared.name, spec_sha256=prepared.spec_sha256, compiler_sha256=compiler_fingerprint()
+    )
     if existing is not None:
         print(f"{prepared.name} version {existing} already holds this spec", file=sys.stderr)
         _print_json(store.manifest(prepared.name, existing))

@@ -25,7 +25,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from ._settings import MAX_FINISHED_JOBS, MAX_PENDING_JOBS, ServiceSettings
-from .pipeline import CompileFailure, Prepared, compile_artefact, solver_version
+from .pipeline import CompileFailure, Prepared, compile_artefact, compiler_fingerprint
 from .store import ArtefactStore, StoreError, pid_alive
 
 JOURNAL_DIR = ".jobs"
@@ -203,7 +203,7 @@ class JobManager:
     def submit(self, prepared: Prepared) -> Job:
         """A job for this request: an existing version, an identical job in flight, or a new compile."""
         existing = self.store.find(
-            prepared.name, spec_sha256=prepared.spec_sha256, solver_version=solver_version()
+            prepared.name, spec_sha256=prepared.spec_sha256, compiler_sha256=compiler_fingerprint()
         )
         with self._lock:
             if existing is not None:

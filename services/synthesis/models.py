@@ -102,6 +102,8 @@ class ParameterDomain(BaseModel):
 class Stats(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
+    tree_nodes: int
+    tree_bytes: int
     n_parameters: int
     n_outputs: int
     parameter_domain: ParameterDomain
@@ -122,8 +124,11 @@ class BuildInfo(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     created: str = Field(description="UTC time the version was compiled (ISO 8601).")
-    synthesis_seconds: float
-    validation_seconds: float
+    compiler_sha256: str = Field(description="sha256 of the source of the compiler, builders and kinds.")
+    synthesis_seconds: float = Field(description="Partition and search tree (s).")
+    partition_seconds: float = Field(description="The exploration of the critical regions (s).")
+    tree_seconds: float = Field(description="The search tree over them (s).")
+    validation_seconds: float = Field(description="Validation against piqp and C export (s).")
 
 
 class Manifest(BaseModel):

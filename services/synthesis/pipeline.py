@@ -8,6 +8,8 @@ a worker process.  Neither touches the store; the caller writes the result.
 from __future__ import annotations
 
 import datetime
+import functools
+import hashlib
 import importlib.metadata
 import pathlib
 import tempfile
@@ -63,6 +65,34 @@ def solver_version() -> str:
         return importlib.metadata.version("empc")
     except importlib.metadata.PackageNotFoundError:
         return "0+unknown"
+
+
+#: The code whose every byte can change an artefact: the compiler, the problem builders, the kinds and
+#: the assembly of the files (relative to the ``services`` package).
+_COMPILER_SOURCES = (
+    "explicit",
+    "control",
+    "synthesis/kinds",
+    "synthesis/pipeline.py",
+    "synthesis/artefact.py",
+)
+
+
+@functools.cache
+def compiler_fingerprint() -> str:
+    """sha256 over the source of everything that shapes an artefact (see ``_COMPILER_SOURCES``).
+
+    It goes into a manifest's ``build`` block, not its content, and keys the "already compiled"
+    look-up: after any change to that code a spec is compiled again, and the store still keeps it
+    once when the bytes come out the same.
+    """
+    root = pathlib.Path(__file__).resolve().parents[1]
+    digest = hashlib.sha256()
+    for source in _COMPILER_SOURCES:
+        path = root / source
+        for file in sorted(path.rglob("*.py")) if path.is_dir() else [path]:
+            digest.update(file.relative_to(root).as_posix().encode() + b"\0" + file.read_bytes() + b"\0")
+    return digest.hexdigest()
 
 
 @dataclass(frozen=True)
@@ -209,6 +239,8 @@ def compile_artefact(
     started = time.perf_counter()
     try:
         law = solve(built.problem, outputs=built.outputs, settings=settings, progress=report)
+        partition_seconds = time.perf_counter() - started
+        depth = law.depth  # the search tree is built on first use: build it here, inside the timing
     except Exception as exc:  # every failure becomes a message, never a traceback across processes
         raise CompileFailure(_failure_message(exc)) from None
     synthesis_seconds = time.perf_counter() - started
@@ -258,8 +290,10 @@ def compile_artefact(
             "version": solver_version(),
             "settings": {"max_regions": settings.max_regions, "time_limit": settings.time_limit},
         },
-        counts={"n_regions": int(law.n_regions), "n_laws": int(law.n_laws), "depth": int(law.depth)},
+        counts={"n_regions": int(law.n_regions), "n_laws": int(law.n_laws), "depth": int(depth)},
         stats={
+            "tree_nodes": int(law.tree.n_nodes),
+            "tree_bytes": int(law.tree.nbytes),
             "n_parameters": int(problem.ntheta),
             "n_outputs": len(built.output_names),
             "parameter_domain": domain,
@@ -268,7 +302,10 @@ def compile_artefact(
         files=files,
         build={
             "created": created,
+            "compiler_sha256": compiler_fingerprint(),
             "synthesis_seconds": round(synthesis_seconds, 3),
+            "partition_seconds": round(partition_seconds, 3),
+            "tree_seconds": round(synthesis_seconds - partition_seconds, 3),
             "validation_seconds": round(validation_seconds, 3),
         },
     )

@@ -262,17 +262,15 @@ class ArtefactStore:
         self._verified[folder] = (self._stat_key(folder, manifest), manifest)
         return LoadedArtefact(manifest=manifest, files=files, path=folder)
 
-    def find(self, name: str, *, spec_sha256: str, solver_version: str) -> int | None:
-        """The version of ``name`` compiled from this spec by this solver version, if any."""
+    def find(self, name: str, *, spec_sha256: str, compiler_sha256: str) -> int | None:
+        """The version of ``name`` compiled from this spec by this very compiler code, if any."""
         for version in reversed(self.versions(name)):
             try:
                 manifest = self._read_manifest(self._folder(name, version))
             except TamperedArtefactError:
                 continue
-            if (
-                manifest.get("spec_sha256") == spec_sha256
-                and manifest.get("solver", {}).get("version") == solver_version
-            ):
+            build = manifest.get("build") or {}
+            if manifest.get("spec_sha256") == spec_sha256 and build.get("compiler_sha256") == compiler_sha256:
                 return version
         return None
 

@@ -25,7 +25,7 @@ def artefact(name: str, tag: str, index: int, size: int) -> tuple[dict, dict[str
         counts={"n_regions": index, "n_laws": 1, "depth": 1},
         stats={},
         files=files,
-        build={"created": "2026-01-01T00:00:00Z", "synthesis_seconds": 0.0, "validation_seconds": 0.0},
+        build={"created": "2026-01-01T00:00:00Z", "compiler_sha256": "c0"},
     )
     return manifest, files
 

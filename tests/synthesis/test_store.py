@@ -48,7 +48,7 @@ def test_write_read_and_dedupe(tmp_path):
     loaded = store.load("ctl", "latest")
     assert loaded.manifest["version"] == 2 and loaded.files["controller.c"] == b"a-1\n"
     assert store.names() == ["ctl"] and store.versions("ctl") == [1, 2]
-    assert store.find("ctl", spec_sha256=manifest["spec_sha256"], solver_version="0") == 1
+    assert store.find("ctl", spec_sha256=manifest["spec_sha256"], compiler_sha256="c0") == 1
     with pytest.raises(NotFoundError):
         store.load("ctl", 3)
     for bad in ("../x", "a/b", "x\x00", "\n", ".hidden", "A"):
