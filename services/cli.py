@@ -13,6 +13,7 @@ COMMAND_MODULES = (
     "services.solve_commands",
     "services.logger.commands",
     "services.synthesis.commands",
+    "services.pmsm_commands",
     "services.emulator.commands",
     "services.runtime.commands",
     "services.logger.replay_commands",
