@@ -2,7 +2,8 @@
 
     .venv/bin/python -m tests.benchmarks.bench_logger [--quick] [--messages N] [--rate R]
 
-Two measurements:
+Two measurements, each as a wall-clock rate and as messages per CPU-second of the recording
+process (its capacity with a core to itself, which is what a loaded machine does not show):
 - ``writer``: ``McapSessionWriter.write_received`` in one process, the logger's own cost per
   message (decode with the bus codec, sequence bookkeeping, MCAP chunking with zstd);
 - ``zenoh``: a publisher process's measurements through loopback Zenoh into a separate
@@ -16,6 +17,7 @@ import argparse
 import json
 import os
 import pathlib
+import resource
 import signal
 import subprocess
 import sys
@@ -46,12 +48,13 @@ def _payloads(count: int) -> list[bytes]:
 
 def bench_writer(folder: pathlib.Path, count: int) -> dict:
     payloads = _payloads(count)
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     with McapSessionWriter(folder / "writer.mcap") as writer:
         for data in payloads:
             writer.write_received(TOPIC, data)
-    elapsed = time.perf_counter() - start
-    return {"messages": count, "rate": count / elapsed, "missing": writer.sequences.missing}
+    elapsed, cpu = time.perf_counter() - start, time.process_time() - cpu_start
+    return {"messages": count, "rate": count / elapsed, "rate_per_cpu_s": count / cpu,
+            "missing": writer.sequences.missing}
 
 
 def _wait_ready(process: subprocess.Popen, log: pathlib.Path) -> None:
@@ -92,8 +95,10 @@ def bench_zenoh(folder: pathlib.Path, count: int, rate: float | None) -> dict:
             publish_rate = count / (time.perf_counter() - start)
             # Let the last messages arrive before stopping the logger.
             time.sleep(1.0)
+        cpu_before = _children_cpu()
         logger.send_signal(signal.SIGTERM)
         logger.wait(timeout=STOP_TIMEOUT_S)
+        logger_cpu = _children_cpu() - cpu_before
     finally:
         if logger.poll() is None:
             os.killpg(logger.pid, signal.SIGKILL)
@@ -105,7 +110,14 @@ def bench_zenoh(folder: pathlib.Path, count: int, rate: float | None) -> dict:
     gaps = reader.recorded_gaps().get(TOPIC, {})
     return {"messages": count, "recorded": recorded, "publish_rate": publish_rate,
             "record_rate": recorded / span if span > 0 else float("nan"),
+            "logger_rate_per_cpu_s": recorded / logger_cpu if logger_cpu > 0 else float("nan"),
             "missing": count - recorded, "gaps_seen_by_logger": gaps.get("missing", 0)}
+
+
+def _children_cpu() -> float:
+    """CPU seconds (user + system) of the children waited for so far."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -123,8 +135,9 @@ def main(argv: list[str] | None = None) -> int:
         results = {"writer": bench_writer(folder, count), "zenoh": bench_zenoh(folder, count, args.rate)}
     print(json.dumps(results, indent=2))
     zenoh_result = results["zenoh"]
+    # The target is the live path; the writer alone is the logger's share of that cost.
     ok = (zenoh_result["missing"] == 0 and zenoh_result["gaps_seen_by_logger"] == 0
-          and min(results["writer"]["rate"], zenoh_result["record_rate"]) >= TARGET_RATE)
+          and zenoh_result["record_rate"] >= TARGET_RATE)
     print(f"logger: {'meets' if ok else 'misses'} the target of {TARGET_RATE} messages/s without a gap")
     return 0 if ok or args.quick else 1
 
