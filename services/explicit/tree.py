@@ -583,11 +583,32 @@ def point_evaluator(
     laws = tuple(
         tuple((float(k[j, i]), *K[j, i].tolist()) for i in range(K.shape[1])) for j in range(K.shape[0])
     )
-    feasible = tuple((*row, c) for row, c in zip(A_F.tolist(), bound_F.tolist(), strict=True))
+    # Rows with one non-zero coefficient are bounds on one coordinate: folded into one chained
+    # comparison per coordinate they cost a fraction of a general row (about half of F is the box).
+    support = np.count_nonzero(A_F, axis=1)
+    lower, upper = np.full(ntheta, -np.inf), np.full(ntheta, np.inf)
+    for row, bound in zip(A_F[support == 1], bound_F[support == 1], strict=True):
+        i = int(np.flatnonzero(row)[0])
+        if row[i] > 0:
+            upper[i] = min(upper[i], bound / row[i])
+        else:
+            lower[i] = max(lower[i], bound / row[i])
+    intervals = [
+        f"{float(lower[i])!r} <= t{i}" if upper[i] == np.inf else
+        f"t{i} <= {float(upper[i])!r}" if lower[i] == -np.inf else
+        f"{float(lower[i])!r} <= t{i} <= {float(upper[i])!r}"
+        for i in range(ntheta) if np.isfinite(lower[i]) or np.isfinite(upper[i])
+    ]
+    box = f"    if not ({' and '.join(intervals)}):\n        return None\n" if intervals else ""
+    general = support > 1
+    feasible = tuple(
+        (*row, c) for row, c in zip(A_F[general].tolist(), bound_F[general].tolist(), strict=True)
+    )
     source = (
         "def f(theta):\n"
         f"    {coords}, = theta\n"
-        f"    for {names}, c in feasible:\n"
+        + box
+        + f"    for {names}, c in feasible:\n"
         f"        if not {dot} <= c:\n"
         "            return None\n"
         + _descent(ntheta, tree.root)
