@@ -45,10 +45,22 @@ Law = Callable[[np.ndarray], np.ndarray | None]
 ONLINE_QP_EPS = 1e-12
 #: piqp's iteration limit per QP.
 ONLINE_QP_MAX_ITER = 200
+#: Slack below which the polish treats a constraint as active.
+POLISH_ACTIVE_SLACK = 1e-6
+#: Violation of primal feasibility or of multiplier signs the polished solution may show.
+POLISH_KKT_TOL = 1e-10
 
 
 class OnlineQP:
-    """z*(σ) of an MPQP solved by piqp's dense interface; None when piqp does not report a solution."""
+    """z*(σ) of an MPQP solved by piqp's dense interface, polished on its active set.
+
+    An interior-point solution stays a little inside every constraint, so near a weakly active one
+    it can be off by ~1e-6 even at tight tolerances. The polish takes the rows piqp holds at
+    (nearly) zero slack as equalities, solves that equality-constrained QP exactly, and keeps the
+    result when it is primal feasible with non-negative multipliers, i.e. satisfies the KKT
+    conditions of the inequality QP; otherwise piqp's own solution is returned.
+    None when piqp does not report a solution.
+    """
 
     def __init__(self, problem: MPQP) -> None:
         self.problem = problem
@@ -71,7 +83,22 @@ class OnlineQP:
             self._ready = True
         if self._solver.solve() != piqp.PIQP_SOLVED:
             return None
-        return np.array(self._solver.result.x)
+        z = np.array(self._solver.result.x)
+        return self._polish(z, c, h_u)
+
+    def _polish(self, z: np.ndarray, c: np.ndarray, h_u: np.ndarray) -> np.ndarray:
+        p = self.problem
+        active = np.flatnonzero(h_u - p.A @ z <= POLISH_ACTIVE_SLACK)
+        G = p.A[active]
+        n, m = p.nz, len(active)
+        kkt = np.block([[p.H, G.T], [G, np.zeros((m, m))]])
+        try:
+            solution = np.linalg.solve(kkt, np.r_[-c, h_u[active]])
+        except np.linalg.LinAlgError:  # dependent active rows (LICQ fails): keep piqp's answer
+            return z
+        z_polished, multipliers = solution[:n], solution[n:]
+        feasible = np.all(p.A @ z_polished <= h_u + POLISH_KKT_TOL)
+        return z_polished if feasible and np.all(multipliers >= -POLISH_KKT_TOL) else z
 
 
 class _MPCSpeedController:

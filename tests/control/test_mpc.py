@@ -19,9 +19,10 @@ from services.control.params import PAPER_A, RPM_PER_RAD_S
 
 from .speed_plant import SpeedPlant
 
-#: KKT check: slack below which a constraint counts as active, and the optimality tolerance.
+#: KKT check: slack below which a constraint counts as active, and the optimality tolerance
+#: (the online QP is polished on its active set, so it is exact to round-off).
 ACTIVE_SLACK = 1e-6
-KKT_TOL = 1e-6
+KKT_TOL = 1e-9
 #: Explicit and online outputs must agree to this (issue 3).
 AGREEMENT_TOL = 1e-6
 RIPPLE = {2: (0.012, -0.006), 6: (0.004, 0.007), 12: (-0.002, 0.003)}
