@@ -2,7 +2,10 @@
 
     .venv/bin/python -m tests.benchmarks.bench_logger [--quick] [--messages N] [--rate R]
 
-Two measurements, each as a wall-clock rate and as messages per CPU-second of the recording
+First the codec: pydantic's compiled JSON serializer and parser (the bus codec) against the
+standard ``json`` module over dicts, per message, for a measurement and a truth batch.
+
+Then two measurements, each as a wall-clock rate and as messages per CPU-second of the recording
 process (its capacity with a core to itself, which is what a loaded machine does not show):
 - ``writer``: ``McapSessionWriter.write_received`` in one process, the logger's own cost per
   message (decode with the bus codec, sequence bookkeeping, MCAP chunking with zstd);
@@ -26,7 +29,7 @@ import time
 
 import zenoh
 
-from services.bus import Measurement, drive_key, encode, peer_config
+from services.bus import Measurement, Truth, decode, drive_key, encode, peer_config
 from services.logger import McapSessionReader, McapSessionWriter
 from tests.bus.processes import free_port
 
@@ -34,6 +37,7 @@ REPO_ROOT = pathlib.Path(__file__).resolve().parents[2]
 TARGET_RATE = 50_000
 FULL_MESSAGES = 300_000
 QUICK_MESSAGES = 20_000
+CODEC_MESSAGES = 50_000
 #: Bounds of every wait, in seconds.
 READY_TIMEOUT_S = 20.0
 MATCH_TIMEOUT_S = 10.0
@@ -44,6 +48,37 @@ TOPIC = drive_key("bench", "measurement")
 def _payloads(count: int) -> list[bytes]:
     return [encode(Measurement(seq=k, t=k * 1e-4, theta_e=0.1 * k, omega_m=209.4, i_dq=(0.0, 1.5)))
             for k in range(count)]
+
+
+def _per_message_us(action, count: int) -> float:
+    start = time.perf_counter()
+    for _ in range(count):
+        action()
+    return (time.perf_counter() - start) / count * 1e6
+
+
+def bench_codec(count: int) -> dict:
+    """µs per message of the bus codec and of ``json`` over dicts, encode and decode."""
+    truth_steps = 10
+    examples = {
+        "measurement": Measurement(seq=1, t=0.1, theta_e=1.0, omega_m=209.4, i_dq=(0.0, 1.5)),
+        "truth": Truth(seq=1, t=[0.1] * truth_steps, theta_e=[1.0] * truth_steps,
+                       omega_m=[209.4] * truth_steps, tau_m=[0.1] * truth_steps,
+                       i_abc=[(1.0, -0.5, -0.5)] * truth_steps, i_dq=[(0.0, 1.5)] * truth_steps),
+    }
+    results = {}
+    for name, message in examples.items():
+        model, data = type(message), encode(message)
+        results[name] = {
+            "bytes": len(data),
+            "codec_encode_us": _per_message_us(lambda m=message: encode(m), count),
+            "json_encode_us": _per_message_us(lambda m=message: json.dumps(m.model_dump()).encode(), count),
+            "codec_decode_us": _per_message_us(lambda d=data, m=model: decode(d, m), count),
+            # model_construct: json's dicts turned into models without any validation, its best case.
+            "json_decode_us": _per_message_us(lambda d=data, m=model: m.model_construct(**json.loads(d)),
+                                              count),
+        }
+    return results
 
 
 def bench_writer(folder: pathlib.Path, count: int) -> dict:
@@ -132,7 +167,8 @@ def main(argv: list[str] | None = None) -> int:
     count = args.messages or (QUICK_MESSAGES if args.quick else FULL_MESSAGES)
     with tempfile.TemporaryDirectory() as tmp:
         folder = pathlib.Path(tmp)
-        results = {"writer": bench_writer(folder, count), "zenoh": bench_zenoh(folder, count, args.rate)}
+        results = {"codec_per_message": bench_codec(min(count, CODEC_MESSAGES)),
+                   "writer": bench_writer(folder, count), "zenoh": bench_zenoh(folder, count, args.rate)}
     print(json.dumps(results, indent=2))
     zenoh_result = results["zenoh"]
     # The target is the live path; the writer alone is the logger's share of that cost.
