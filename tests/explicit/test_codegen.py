@@ -19,6 +19,7 @@ from tests.explicit.test_tree import (
     box_grid,
     interior_points,
     saturated_2d,
+    solved_partition,
     voronoi,
 )
 
@@ -200,3 +201,27 @@ def test_bad_inputs_are_refused(tmp_path) -> None:
     with pytest.raises(ValueError, match="beyond"):
         export_c(tmp_path, "law", tree, partition.laws_K[:2], partition.laws_k[:2], partition.A_F,
                  partition.b_F)
+
+
+def test_export_of_a_solved_mpqp(tmp_path) -> None:
+    """On a solved random mp-QP, where F is smaller than the box: the C law equals law.evaluate on
+    10 000 points of the box and refuses exactly the points that the Python law refuses."""
+    partition, law = solved_partition(1)
+    h_path, c_path = law.export_c(tmp_path, name="mpqp")
+    assert (h_path.name, c_path.name) == ("mpqp.h", "mpqp.c")
+    driver = tmp_path / "driver.c"
+    driver.write_text(DRIVER.replace("NAME_N_", "MPQP_N_").replace("NAME", "mpqp"))
+    binary = tmp_path / "driver"
+    subprocess.run([CC, *CFLAGS, "-I", str(tmp_path), str(c_path), str(driver), "-o", str(binary)],
+                   check=True, capture_output=True, text=True, timeout=RUN_TIMEOUT)
+    rng = np.random.default_rng(26)
+    points = rng.uniform(partition.lo, partition.hi, (N_POINTS, partition.lo.size))
+    # Keep clear of F's boundary so that the last bit of a dot product cannot decide inside/outside.
+    slack = points @ law.A_F.T - law.b_F
+    points = points[np.all(np.abs(slack) > 1e-7, axis=1)]
+    expected = law.evaluate(points)
+    codes, values = run_law(binary, points)
+    inside = ~np.isnan(expected[:, 0])
+    assert 0 < inside.sum() < len(points)
+    np.testing.assert_array_equal(codes == 0, inside)
+    np.testing.assert_allclose(values[inside], expected[inside], rtol=1e-12, atol=1e-12)

@@ -288,3 +288,41 @@ def test_point_evaluator_agrees_and_refuses_points_outside(case) -> None:
     assert evaluate([math.nan] * width.size) is None
     # On the boundary of F, within the tolerance, θ is still inside.
     assert evaluate(partition.hi.tolist()) is not None
+
+
+def random_mpqp(seed: int, nz: int = 4, m: int = 10, ntheta: int = 3):
+    """A strictly convex mp-QP with z = 0 feasible at θ = 0 (b > 0) over the box [-2, 2]^nθ."""
+    from services.explicit import MPQP
+
+    rng = np.random.default_rng(seed)
+    M = rng.normal(size=(nz, nz))
+    return MPQP(M @ M.T + np.eye(nz), rng.normal(size=nz), rng.normal(size=(nz, ntheta)),
+                rng.normal(size=(m, nz)), rng.uniform(0.5, 2.0, m), rng.normal(size=(m, ntheta)),
+                -2.0 * np.ones(ntheta), 2.0 * np.ones(ntheta))
+
+
+def solved_partition(seed: int) -> tuple[Partition, object]:
+    """The solver's partition of a random mp-QP (applied output z_0) as a Partition, and the law."""
+    from services.explicit import solve
+
+    problem = random_mpqp(seed)
+    law = solve(problem, outputs=[0])
+    partition = Partition([r.A_r for r in law.regions], [r.b_r for r in law.regions], law.law_of_region,
+                          law.laws_K, law.laws_k, problem.theta_min, problem.theta_max)
+    return partition, law
+
+
+@pytest.mark.parametrize("seed", [0, 3])
+def test_tree_over_a_solved_mpqp(seed: int) -> None:
+    partition, law = solved_partition(seed)
+    tree = law.tree
+    points, expected = interior_points(partition, N_POINTS, seed=15)
+    np.testing.assert_array_equal(tree.locate_batch(points), expected)
+    np.testing.assert_array_equal([tree.locate(p) for p in points.tolist()], expected)
+    depths = tree_paths(tree)
+    assert tree.depth == max(depths) <= 2 * math.ceil(math.log2(tree.n_leaves)) + 4
+    # The region interiors sampled here lie in F, so the single-point evaluator must accept them.
+    evaluate = point_evaluator(tree, law.laws_K, law.laws_k, law.A_F, law.b_F + MEMBERSHIP_TOL)
+    values = np.array([evaluate(p) for p in points[:2000].tolist()])
+    np.testing.assert_allclose(values, partition.reference(points[:2000], expected[:2000]),
+                               rtol=1e-9, atol=1e-9)
