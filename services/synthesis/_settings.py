@@ -33,6 +33,9 @@ MAX_MATRIX_DIM = 400
 
 #: Parallel compile processes.  Two cores on the reference machine: one compiles, the API keeps one.
 DEFAULT_WORKERS = 2
+#: Address-space limit of each compile process (bytes), so one runaway compile fails with a
+#: message instead of pushing the host into the OOM killer.
+WORKER_MEMORY_LIMIT = 16 * 1024**3
 #: Jobs allowed to wait for a worker before the service answers 429.
 MAX_PENDING_JOBS = 64
 #: Finished jobs kept in memory (and in the journal) for ``GET /v1/jobs/{id}``.

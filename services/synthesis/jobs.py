@@ -17,6 +17,7 @@ import multiprocessing
 import os
 import pathlib
 import queue
+import resource
 import secrets
 import threading
 from collections import OrderedDict
@@ -24,7 +25,7 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from ._settings import MAX_FINISHED_JOBS, MAX_PENDING_JOBS, ServiceSettings
+from ._settings import MAX_FINISHED_JOBS, MAX_PENDING_JOBS, WORKER_MEMORY_LIMIT, ServiceSettings
 from .pipeline import CompileFailure, Prepared, compile_artefact, compiler_fingerprint
 from .store import ArtefactStore, StoreError, pid_alive
 
@@ -82,6 +83,9 @@ def _init_worker(progress_queue: Any) -> None:
     _worker_queue = progress_queue
     # Compiles are batch work: let the API process win the CPU so /healthz stays fast.
     os.nice(5)
+    _soft, hard = resource.getrlimit(resource.RLIMIT_AS)
+    limit = WORKER_MEMORY_LIMIT if hard == resource.RLIM_INFINITY else min(WORKER_MEMORY_LIMIT, hard)
+    resource.setrlimit(resource.RLIMIT_AS, (limit, hard))
     import services.explicit  # noqa: F401  (pay the import once per worker, not per job)
 
 

@@ -38,6 +38,7 @@ from ._settings import (
     RUNTIME_FILE,
     VALIDATION_DIGITS,
     VALIDATION_SEED,
+    WORKER_MEMORY_LIMIT,
 )
 from .artefact import canonical_json, make_manifest, pretty_json, spec_digest
 from .kinds import BuiltController, Kind, SpecBase, get_kind
@@ -208,6 +209,11 @@ def _failure_message(exc: BaseException) -> str:
         return str(exc) + " (set spec.limits.max_regions / spec.limits.time_limit)"
     if isinstance(exc, InfeasibleProblemError):
         return f"the problem is infeasible for every parameter in the box: {exc}; widen the limits or the box"
+    if isinstance(exc, MemoryError):
+        return (
+            f"the compile ran out of memory (a compile process may use {WORKER_MEMORY_LIMIT / 2**30:g} GiB); "
+            "lower spec.limits.max_regions or simplify the problem"
+        )
     if isinstance(exc, ExplicitMPCError):
         return str(exc)
     return (
