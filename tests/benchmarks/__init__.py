@@ -10,6 +10,7 @@ This package also holds the small harness the mp-QP benchmarks share:
   restarted when a job overruns, so a hanging solver cannot stall a run;
 * :func:`ppopt_available`, :func:`ppopt_job`, :func:`ours_job`: the two solvers as worker jobs, each
   timed inside the worker and evaluated at the given check points afterwards (not timed);
+* :func:`check_against_piqp`: solver values at sample points against the piqp oracle;
 * :func:`write_table`: a fixed-width table on stdout, and the same rows as CSV and markdown files.
 """
 
@@ -138,12 +139,19 @@ def _worker_main(conn: Any) -> None:  # pragma: no cover - runs in the child
 
 
 class TimedWorker:
-    """One child process (spawned) that runs :data:`JOBS` one at a time, each under a hard timeout."""
+    """One child process (spawned) that runs :data:`JOBS` one at a time, each under a hard timeout.
 
-    def __init__(self) -> None:
+    ``warmup`` = (job name, kwargs, timeout) is run, untimed, every time a child starts (first use
+    and after a kill), so imports and JIT compilation never land in a measured job.
+    The main module of a program that uses it needs the ``if __name__ == "__main__":`` guard.
+    """
+
+    def __init__(self, warmup: tuple[str, dict, float] | None = None) -> None:
         self._context = multiprocessing.get_context("spawn")
         self._process: Any = None
         self._conn: Any = None
+        self.warmup = warmup
+        self.starts = 0
 
     def _start(self) -> None:
         parent, child = self._context.Pipe()
@@ -151,6 +159,14 @@ class TimedWorker:
         self._process.start()
         child.close()
         self._conn = parent
+        self.starts += 1
+        if self.warmup is not None:
+            name, kwargs, timeout = self.warmup
+            self._conn.send((name, kwargs))
+            if not self._conn.poll(timeout):
+                self.kill()
+                raise RuntimeError(f"the {name} worker's warm-up took longer than {timeout:g} s")
+            self._conn.recv()
 
     def run(self, name: str, timeout: float, **kwargs: Any) -> dict:
         """The job's result dict, ``{"error": "timeout"}`` after ``timeout`` s (the child is killed),
@@ -187,6 +203,37 @@ class TimedWorker:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+# -- checking against the oracle ----------------------------------------------------------------
+
+#: Points closer than this (LP margin) to the feasible set's boundary are not judged on feasibility.
+BOUNDARY_MARGIN = 1e-7
+
+
+def check_against_piqp(problem: Any, points: np.ndarray, values: np.ndarray,
+                       outputs: Sequence[int] | None = None) -> dict:
+    """Compare solver values at ``points`` with piqp (``tests.explicit.oracle``).
+
+    Returns the max relative error where both are feasible (over ``outputs`` of z, default all),
+    the count of feasibility disagreements more than ``BOUNDARY_MARGIN`` from the boundary, and
+    how many points were compared.
+    """
+    from tests.explicit.oracle import PiqpOracle, feasibility_margin, relative_error, solve_qp
+
+    oracle = PiqpOracle()
+    selected = slice(None) if outputs is None else list(outputs)
+    worst, mismatch, compared = 0.0, 0, 0
+    for theta, value in zip(points, values, strict=True):
+        reference = solve_qp(problem, theta, oracle)
+        feasible = not np.any(np.isnan(value))
+        if reference is not None and feasible:
+            worst = max(worst, relative_error(value, reference[selected]))
+            compared += 1
+        elif (reference is not None) != feasible:
+            if abs(feasibility_margin(problem, theta)) > BOUNDARY_MARGIN:
+                mismatch += 1
+    return {"max_err": worst, "mismatch": mismatch, "compared": compared}
 
 
 # -- tables --------------------------------------------------------------------------------------

@@ -33,68 +33,49 @@ from tests.benchmarks import (
     PPOPT_ALGORITHM,
     PPOPT_SOLVERS,
     TimedWorker,
+    check_against_piqp,
     ppopt_available,
     problem_to_dict,
     write_table,
 )
 from tests.benchmarks.mpqp1 import load_mpqp1
-from tests.explicit.oracle import PiqpOracle, feasibility_margin, relative_error, solve_qp
 
 FULL_LIMIT = 100.0
 FULL_POINTS = 200
 QUICK_PROBLEMS = (39, 20, 3)
 QUICK_LIMIT = 30.0
 QUICK_POINTS = 30
-#: Points closer than this (LP margin) to the feasible set's boundary are not judged on feasibility.
-BOUNDARY_MARGIN = 1e-7
 COLUMNS = ("problem", "nz", "m", "ntheta", "regions", "laws", "depth", "seconds", "max_err", "mismatch",
            "pp_regions", "pp_seconds", "pp_max_err", "pp_mismatch", "same_regions")
 
 
-def check_against_piqp(problem, points: np.ndarray, values: np.ndarray, oracle: PiqpOracle) -> dict:
-    """Max relative error where both are feasible; count of feasibility disagreements off the boundary."""
-    worst, mismatch, compared = 0.0, 0, 0
-    for theta, value in zip(points, values, strict=True):
-        reference = solve_qp(problem, theta, oracle)
-        feasible = not np.any(np.isnan(value))
-        if reference is not None and feasible:
-            worst = max(worst, relative_error(value, reference))
-            compared += 1
-        elif (reference is not None) != feasible:
-            if abs(feasibility_margin(problem, theta)) > BOUNDARY_MARGIN:
-                mismatch += 1
-    return {"max_err": worst, "mismatch": mismatch, "compared": compared}
-
-
-def _warm_up(worker: TimedWorker, name: str, problem: dict, limit: float) -> None:
-    """One untimed solve of a tiny problem: imports, numba JIT, solver start-up."""
+def _warmup(name: str, problem: dict, limit: float) -> tuple[str, dict, float]:
+    """An untimed solve of a tiny problem: imports, numba JIT, solver start-up."""
     kwargs = {"problem": problem, "points": np.zeros((0, problem["theta_min"].size))}
     if name == "ours":
         kwargs["time_limit"] = limit
-    worker.run(name, max(60.0, limit), **kwargs)
+    return name, kwargs, max(120.0, 2 * limit)
 
 
 def run(problems: list, limit: float, n_points: int, which: tuple[str, ...], seed: int = 0) -> list[dict]:
     rng = np.random.default_rng(seed)
-    oracle = PiqpOracle()
     rows = []
-    workers = {name: TimedWorker() for name in which}
+    smallest = problem_to_dict(min(problems, key=lambda p: p.problem.nz * p.problem.m).problem)
+    workers = {name: TimedWorker(_warmup(name, smallest, limit)) for name in which}
     try:
-        smallest = problem_to_dict(min(problems, key=lambda p: p.problem.nz * p.problem.m).problem)
-        for name, worker in workers.items():
-            _warm_up(worker, name, smallest, limit)
         for item in problems:
             p = item.problem
             data = problem_to_dict(p)
             points = rng.uniform(p.theta_min, p.theta_max, size=(n_points, p.ntheta))
             row: dict = {"problem": item.name, "nz": p.nz, "m": p.m, "ntheta": p.ntheta}
+            wall = time.perf_counter()
             if "ppopt" in workers:
                 res = workers["ppopt"].run("ppopt", limit, problem=data, points=points)
                 if "error" in res:
                     row["pp_error"] = res["error"]
                 else:
                     row.update(pp_regions=res["regions"], pp_seconds=res["seconds"])
-                    chk = check_against_piqp(p, points, res["values"], oracle)
+                    chk = check_against_piqp(p, points, res["values"])
                     row.update(pp_max_err=chk["max_err"], pp_mismatch=chk["mismatch"])
             if "ours" in workers:
                 res = workers["ours"].run("ours", 1.5 * limit + 30.0, problem=data, points=points,
@@ -104,16 +85,16 @@ def run(problems: list, limit: float, n_points: int, which: tuple[str, ...], see
                 else:
                     row.update(regions=res["regions"], laws=res["laws"], depth=res["depth"],
                                seconds=res["seconds"])
-                    chk = check_against_piqp(p, points, res["values"], oracle)
-                    cchk = check_against_piqp(p, res["centre_points"], res["centre_values"], oracle)
+                    chk = check_against_piqp(p, points, res["values"])
+                    cchk = check_against_piqp(p, res["centre_points"], res["centre_values"])
                     row.update(max_err=max(chk["max_err"], cchk["max_err"]),
                                mismatch=chk["mismatch"] + cchk["mismatch"])
             if row.get("regions") is not None and row.get("pp_regions") is not None:
                 row["same_regions"] = "yes" if row["regions"] == row["pp_regions"] else "NO"
             rows.append(row)
             status = " ".join(f"{k}={row[k]}" for k in ("error", "pp_error") if k in row)
-            print(f"  {item.name}: ours {row.get('seconds', '-')} s, ppopt {row.get('pp_seconds', '-')} s "
-                  f"{status}", file=sys.stderr, flush=True)
+            print(f"  {item.name}: ours {row.get('seconds', '-')} s, ppopt {row.get('pp_seconds', '-')} s, "
+                  f"wall {time.perf_counter() - wall:.1f} s {status}", file=sys.stderr, flush=True)
     finally:
         for worker in workers.values():
             worker.close()
