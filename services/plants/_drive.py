@@ -124,7 +124,7 @@ class PMSMDrive:
         count = self.encoder.count(0.0)
         self.foaw.reset(self.encoder.theta_m(count))
         self._omega_hat = 0.0
-        self._sample_currents(self._noise(2), 0)
+        self._sample_currents((0.0, 0.0, 0.0), self._noise(2), 0)
         self._sample = SpeedSample(0.0, self._theta_hat, 0.0, self._i_d_hat, self._i_q_hat)
 
     def _noise(self, n: int) -> list[float]:
@@ -135,11 +135,10 @@ class PMSMDrive:
         """The latest measurement: at t = 0 after a reset, else the one :meth:`step` returned last."""
         return self._sample
 
-    def _sample_currents(self, noise: list[float], j: int) -> None:
-        """Sample phase currents and encoder at the current state; keep the measured d-q currents."""
-        i_d, i_q, _, th = self._x
-        i_a, i_b, _ = _phase_currents(i_d, i_q, th)
-        ia_m, ib_m = self.sensors.measure(i_a, i_b, noise[j], noise[j + 1])
+    def _sample_currents(self, i_abc: tuple[float, float, float], noise: list[float], j: int) -> None:
+        """Sample the true phase currents i_abc and the encoder; keep the measured angle and d-q currents."""
+        th = self._x[3]
+        ia_m, ib_m = self.sensors.measure(i_abc[0], i_abc[1], noise[j], noise[j + 1])
         self._count = self.encoder.count(th / self.params.p)
         theta_hat = self.encoder.theta_e(self._count)
         # Clarke with i_c = −i_a − i_b, then Park at the encoder angle
@@ -177,12 +176,13 @@ class PMSMDrive:
             self._k += 1
             self._t = self._k * cfg.T_c
             i_d, i_q, w, th = self._x
-            self._sample_currents(noise, 2 * j)
+            i_abc = _phase_currents(i_d, i_q, th)
+            self._sample_currents(i_abc, noise, 2 * j)
             t_list.append(self._t)
             th_list.append(th % TWO_PI)
             w_list.append(w)
             tau_list.append(torque(i_d, i_q, th))
-            iabc_list.append(_phase_currents(i_d, i_q, th))
+            iabc_list.append(i_abc)
             idq_list.append((i_d, i_q))
         self._omega_hat = self.foaw.update(self.encoder.theta_m(self._count))
         self._sample = SpeedSample(self._t, self._theta_hat, self._omega_hat, self._i_d_hat, self._i_q_hat)

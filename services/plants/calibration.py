@@ -22,6 +22,28 @@ few percent of rated torque, offsets below 1 % of a ±10 A sensor range. Inside 
 puts TRF within tolerance and then keeps the most ripple (:func:`rank`); THD and SR are reported, not
 fitted, because neither can be reached inside the caps together with TRF.
 
+Result (run of 14 Dec 2026, 100 grid points × 2 seeds, about 20 min on 2 loaded cores), frozen as the
+defaults of RippleConfig, with the FOAW window of DriveConfig at 80 samples:
+
+=============================  =========  ==========  ============  ==================
+PI at 2000 rpm                 SR (rpm)   true SR     TRF (%)       THD (%)
+=============================  =========  ==========  ============  ==================
+paper A, Table 5               21         –           37.5          21.1
+ideal drive (no ripple)        1.84       1.63        33.9          0.06
+chosen (flux 6 %, cog 5 mNm,   2.03       1.72        40.9 (+9 %)   3.40
+offsets 20/−12 mA, gain ±1 %)
+=============================  =========  ==========  ============  ==================
+
+Why SR and THD cannot be met:
+
+- SR. The PI's K_p = ω_c J / K_t = 4.3 A per rad/s turns any measured-speed ripple above a few Hz into
+  i_q ripple, and so into torque ripple: about 29 % TRF per rpm of measured ripple. 21 rpm of measured
+  ripple would cost some 600 % TRF. The SR probe measures it: sensor offsets of 0.5 A and 1 A give
+  SR 12 rpm at TRF 206–208 % (12 rpm is where FOAW falls back to one-sample windows, 2 quanta/T_s).
+- THD. Only the flux harmonics put harmonics of f_e into the phase current, and the 1000 Hz current
+  loop rejects most of them: e_5 = 6 % at the cap gives THD 3.4 %, and THD grows about linearly with
+  the flux harmonics. 21 % would need back-EMF harmonics near 40 % of the fundamental.
+
 This module depends on services.control (controller, metrics, runner), which itself depends on the
 plants; it is therefore not imported by :mod:`services.plants`.
 """

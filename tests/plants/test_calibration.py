@@ -34,3 +34,12 @@ def test_rank_puts_trf_within_tolerance_first_then_most_ripple() -> None:
     less = (PLAUSIBLE_MAX["flux"], 0.0, PLAUSIBLE_MAX["sensors"])
     ordered = sorted([(most, bad), (less, good), (most, good)], key=lambda fr: rank(*fr))
     assert ordered == [(most, good), (less, good), (most, bad)]
+
+
+@pytest.mark.slow
+def test_frozen_defaults_keep_the_calibrated_trf() -> None:
+    from services.plants import RippleConfig
+    from services.plants.calibration import evaluate, miss
+
+    result = evaluate(RippleConfig())
+    assert miss(result, "TRF") <= TOLERANCE
