@@ -55,18 +55,13 @@ import numpy as np
 
 from services.explicit.problem import MPQP
 
+from ._settings import D_X_MARGIN, EPSILON_MARGIN, SPEED_MARGIN
 from .params import PAPER_A, PaperAParameters
 
 #: Names of the entries of σ, paper A (40).
 SIGMA_NAMES = ("d_x", "x_d", "x", "epsilon", "u_c1", "u_c2")
 #: Indices of z = [u_c, U_0, …] that the controller applies: u_c* and U*_0 give (38).
 APPLIED_OUTPUTS = (0, 1)
-#: Speed range of x_d and x as a multiple of the rated speed.
-SPEED_MARGIN = 1.2
-#: ε range as a multiple of T_s K_t i_q_max / J.
-EPSILON_MARGIN = 2.0
-#: d_x range as a multiple of the ε range.
-D_X_MARGIN = 4.0
 
 
 class SigmaOutOfRangeError(ValueError):

@@ -24,7 +24,7 @@ trace 2p and determinant p² give
 
 Bandwidth choice
 ----------------
-ESO_BANDWIDTH_HZ = 50 Hz, ω_o = 2π·50 rad/s, p ≈ 0.855 at T_s = 0.5 ms:
+ESO_BANDWIDTH_HZ (in _settings) = 50 Hz, ω_o = 2π·50 rad/s, p ≈ 0.855 at T_s = 0.5 ms:
 
 - a load step is estimated within ≈ 6/ω_o ≈ 19 ms (the double pole's 2 % time), faster than the
   closed speed loop settles, which is what a disturbance estimate fed forward needs;
@@ -43,10 +43,8 @@ import math
 
 import numpy as np
 
+from ._settings import ESO_BANDWIDTH_HZ
 from .params import PAPER_A, PaperAParameters
-
-#: ESO bandwidth ω_o / 2π (Hz); see the module docstring for the choice.
-ESO_BANDWIDTH_HZ = 50.0
 
 
 class ExtendedStateObserver:

@@ -19,22 +19,15 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ._settings import (
+    PERIOD_GRID_TOL,
+    RECOVERY_FRACTION,
+    SETTLING_BAND,
+    THD_MAX_ORDER,
+    THD_MIN_SPAN_FRACTION,
+    UNIFORM_SAMPLING_RTOL,
+)
 from .params import RPM_PER_RAD_S, TAU_RATED
-
-#: Highest harmonic order counted by the THD.
-THD_MAX_ORDER = 40
-#: Settling band, as a fraction of the step size.
-SETTLING_BAND = 0.02
-#: A load-step response has recovered once its deviation is back below this fraction of the dip.
-RECOVERY_FRACTION = 0.1
-#: The THD window may shrink to this fraction of the whole-period span of the record when a shorter
-#: span holds a whole number of periods more exactly on the sample grid.
-THD_MIN_SPAN_FRACTION = 0.5
-#: Samples by which two candidate THD spans may differ in their distance to the sample grid and
-#: still count as equally whole (round-off of K/(f_e Δt)).
-PERIOD_GRID_TOL = 1e-9
-#: Relative tolerance on a uniform sample period.
-UNIFORM_SAMPLING_RTOL = 1e-6
 
 
 def steady_window(t: ArrayLike, t_start: float, t_end: float | None = None) -> np.ndarray:

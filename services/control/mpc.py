@@ -24,6 +24,13 @@ import piqp
 
 from services.explicit.problem import MPQP
 
+from ._settings import (
+    ESO_BANDWIDTH_HZ,
+    ONLINE_QP_EPS,
+    ONLINE_QP_MAX_ITER,
+    POLISH_ACTIVE_SLACK,
+    POLISH_KKT_TOL,
+)
 from .base import SpeedSample
 from .empsc import (
     APPLIED_OUTPUTS,
@@ -32,23 +39,12 @@ from .empsc import (
     build_empsc_problem,
     check_sigma,
 )
-from .eso import ESO_BANDWIDTH_HZ, ExtendedStateObserver
+from .eso import ExtendedStateObserver
 from .params import PAPER_A, PaperAParameters
 from .pdob import PDOB
 
 #: A solution law σ ↦ z*(σ) (or its first entries [u_c*, U*_0, …]), None where it has no solution.
 Law = Callable[[np.ndarray], np.ndarray | None]
-
-#: piqp's absolute and relative tolerances on the residuals and on the duality gap: the oracle must
-#: agree with the explicit law to 1e-6, and an interior point's distance to a weakly active
-#: constraint shrinks only like the square root of the gap.
-ONLINE_QP_EPS = 1e-12
-#: piqp's iteration limit per QP.
-ONLINE_QP_MAX_ITER = 200
-#: Slack below which the polish treats a constraint as active.
-POLISH_ACTIVE_SLACK = 1e-6
-#: Violation of primal feasibility or of multiplier signs the polished solution may show.
-POLISH_KKT_TOL = 1e-10
 
 
 class OnlineQP:

@@ -10,6 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from services.control import metrics
+from services.control._settings import SETTLING_BAND
 from services.control.params import RPM_PER_RAD_S, TAU_RATED
 
 DT = 50e-6  # the current-loop rate of the drive
@@ -124,7 +125,7 @@ def test_settling_time_of_first_order_step():
     ref, tau = 2000 * RPM, 0.05
     t = np.arange(0, 1.0, 0.5e-4)
     omega = ref * (1 - np.exp(-(t - 0.1).clip(0) / tau))
-    expected = tau * math.log(1 / metrics.SETTLING_BAND)  # 2 % band: e^{-t/τ} = 0.02
+    expected = tau * math.log(1 / SETTLING_BAND)  # 2 % band: e^{-t/τ} = 0.02
     assert metrics.settling_time(t, omega, ref, t_step=0.1) == pytest.approx(expected, abs=1e-4)
 
 
