@@ -17,6 +17,10 @@ PROFILE = ""
 LIBRARY = "empc"
 #: Name of the MCAP metadata record holding the sequence-gap counters of one file.
 SEQUENCE_METADATA = "empc.sequence"
+#: Name of the MCAP metadata record with the caller's description of the session (first in each file).
+SESSION_METADATA = "empc.session"
+#: The writer reads its clock (flush and rotation timers) once per this many messages.
+CLOCK_EVERY_MESSAGES = 256
 #: MCAP's message sequence field is 32 bits wide.
 MCAP_SEQUENCE_MODULUS = 1 << 32
 

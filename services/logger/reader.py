@@ -14,7 +14,7 @@ from mcap.exceptions import McapError
 from mcap.reader import make_reader
 
 from services.bus import BusMessage, SequenceTracker, decode_key, sequence_stream
-from services.logger._settings import SEQUENCE_METADATA
+from services.logger._settings import SEQUENCE_METADATA, SESSION_METADATA
 
 
 @dataclass(frozen=True)
@@ -69,6 +69,14 @@ class McapSessionReader:
                 for channel_id, count in summary.statistics.channel_message_counts.items():
                     counts[summary.channels[channel_id].topic] += count
         return dict(counts)
+
+    def session_metadata(self) -> dict[str, str]:
+        """The ``metadata`` the writer was given (``McapSessionWriter(metadata=...)``), {} if none."""
+        with self.paths[0].open("rb") as stream:
+            for metadata in make_reader(stream).iter_metadata():
+                if metadata.name == SESSION_METADATA:
+                    return dict(metadata.metadata)
+        return {}
 
     def recorded_gaps(self) -> dict[str, dict[str, int]]:
         """The sequence counters the writer stored, summed over the files, per topic."""

@@ -27,6 +27,7 @@ from services.bus import (
 )
 from services.logger._mcap_format import McapFile
 from services.logger._settings import (
+    CLOCK_EVERY_MESSAGES,
     DEFAULT_CHUNK_BYTES,
     DEFAULT_FLUSH_S,
     LIBRARY,
@@ -36,6 +37,7 @@ from services.logger._settings import (
     ROTATED_NAME,
     SCHEMA_ENCODING,
     SEQUENCE_METADATA,
+    SESSION_METADATA,
 )
 
 
@@ -81,7 +83,8 @@ class McapSessionWriter:
     chunk_bytes:
         Uncompressed size of a chunk.
     flush_s:
-        A partly filled chunk older than this is written at the next message (or :meth:`tick`).
+        A partly filled chunk older than this is written; the clock is read every
+        ``CLOCK_EVERY_MESSAGES`` messages and at each :meth:`tick`.
     metadata:
         Written as the MCAP metadata record ``empc.session`` at the start of every file.
     clock:
@@ -187,7 +190,7 @@ class McapSessionWriter:
         self._pending += 1
         if chunk_written:
             self._after_chunk()
-        elif (self.message_count & 0xFF) == 0:
+        elif self.message_count % CLOCK_EVERY_MESSAGES == 0:
             # Reading the clock per message would cost more than the rest of the write.
             self.tick()
         return arrival
@@ -226,7 +229,7 @@ class McapSessionWriter:
         self._file = _UnbufferedFile(path)
         self._mcap = McapFile(self._file, self.chunk_bytes, PROFILE, LIBRARY)
         if self.metadata:
-            self._mcap.add_metadata("empc.session", self.metadata)
+            self._mcap.add_metadata(SESSION_METADATA, self.metadata)
         self.paths.append(path)
         self._channels = {}
         self._schemas = {}

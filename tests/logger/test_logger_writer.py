@@ -144,3 +144,16 @@ def test_a_closed_writer_refuses_messages(tmp_path):
     writer.close()
     with pytest.raises(ValueError, match="closed"):
         writer.write(MEASUREMENT, _measurement(0))
+
+
+def test_session_metadata_is_in_every_file(tmp_path):
+    with McapSessionWriter(tmp_path / "s.mcap", rotate_bytes=20_000, chunk_bytes=8_000,
+                           metadata={"config": '{"speed_rpm": 2000}'}) as writer:
+        for seq in range(5_000):
+            writer.write(MEASUREMENT, _measurement(seq))
+    assert len(writer.paths) > 1
+    for path in writer.paths:
+        assert McapSessionReader(path).session_metadata() == {"config": '{"speed_rpm": 2000}'}
+    with McapSessionWriter(tmp_path / "bare.mcap") as writer:
+        writer.write(MEASUREMENT, _measurement(0))
+    assert McapSessionReader(tmp_path / "bare.mcap").session_metadata() == {}
