@@ -145,7 +145,13 @@ def _build(
     def derivatives(
         i_d: float, i_q: float, w: float, th: float, u_alpha: float, u_beta: float, T_L: float
     ) -> State:
-        k_d, k_q, T_cog = shape(th)
+        # shape() written out: this runs eight times per current-loop step, and the call costs ~20 %
+        s6 = sin(6.0 * th)
+        c6 = cos(6.0 * th)
+        s12 = 2.0 * s6 * c6
+        c12 = c6 * c6 - s6 * s6
+        k_d = -(kd_6 * s6 + kd_12 * s12)
+        k_q = 1.0 + kq_6 * c6 + kq_12 * c12
         c = cos(th)
         s = sin(th)
         w_e = p * w
@@ -153,7 +159,7 @@ def _build(
         u_q = u_beta * c - u_alpha * s
         did = (u_d - R * i_d + w_e * (L_q * i_q - psi_f * k_d)) * inv_L_d
         diq = (u_q - R * i_q - w_e * (L_d * i_d + psi_f * k_q)) * inv_L_q
-        tau = k_T * (k_d * i_d + k_q * i_q) + k_rel * i_d * i_q + T_cog
+        tau = k_T * (k_d * i_d + k_q * i_q) + k_rel * i_d * i_q + T_cog_6 * s6 + T_cog_12 * s12
         return did, diq, (tau - F * w - T_L) * inv_J, w_e
 
     def torque(i_d: float, i_q: float, th: float) -> float:

@@ -23,21 +23,24 @@ SPEED_RPM = 2000.0
 
 
 def main(quick: bool = False) -> dict[str, float]:
-    """Run the scenario, print the timing and return it (simulated s, wall s, ratio to the target)."""
+    """Run the scenario, print the timing and return it (simulated, wall and CPU s, ratio to the target)."""
     simulated = QUICK_S if quick else SCENARIO_S
     drive = PMSMDrive(seed=0)
     start = time.perf_counter()
+    cpu_start = time.process_time()
     result = run_scenario(PISpeedController(), drive, SPEED_RPM, simulated)
     wall = time.perf_counter() - start
+    # CPU time beside wall time: on a shared, loaded machine the two part ways
+    cpu = time.process_time() - cpu_start
     # the target scales with the simulated time, so a quick run reports a comparable ratio
     ratio = wall / (TARGET_S * simulated / SCENARIO_S)
     steps = len(result.truth_t)
     print(
         f"pmsm drive + PI: {simulated:g} s simulated, {len(result.t)} speed periods, {steps} current steps: "
-        f"{wall:.2f} s wall, {wall / steps * 1e6:.1f} µs per current step, "
+        f"{wall:.2f} s wall ({cpu:.2f} s CPU), {wall / steps * 1e6:.1f} µs per current step, "
         f"{ratio:.2f} × the target ({TARGET_S:g} s per {SCENARIO_S:g} s)"
     )
-    return {"simulated_s": simulated, "wall_s": wall, "ratio_to_target": ratio}
+    return {"simulated_s": simulated, "wall_s": wall, "cpu_s": cpu, "ratio_to_target": ratio}
 
 
 if __name__ == "__main__":
