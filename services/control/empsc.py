@@ -45,6 +45,11 @@ produce (0 … 3000 rpm steps, loads up to the current limit), and a σ outside 
   with κ2 = 30 this is an observer error e_x of 39 rad/s (375 rpm). A_θ adds u_c1 ≤ u_c2.
 
 The QP is feasible on the whole parameter set: any u_c in [u_c1, u_c2] with U_i = u_c is feasible.
+
+Measured coverage: over 3 s steps to 300, 1200, 2000 and 3000 rpm and a 0.1 Nm load at 2000 rpm on
+the drive emulator (services.plants.PMSMDrive, FOAW speed), EMPSC and MPC-ESO reached at most 30 % of
+the d_x range, 67 % of the ε range (EMPSC at 300 rpm), 41 % of the u_c range, and 62 % of the
+speed range (the drive's voltage limit stops it near 2240 rpm).
 """
 
 from __future__ import annotations
