@@ -134,6 +134,8 @@ class PDOB:
 
     Each period: :meth:`observe` with the measured speed and angle, then :meth:`apply` with the
     current u(k) actually commanded and the compensation u_c(k) chosen (by the MPC, or by (19')).
+    u is the speed loop's command i_q_ref, as in (24) and (34): it is what the current loop holds
+    over the period, whereas the measured i_q is one instantaneous sample of it.
     """
 
     def __init__(self, params: PaperAParameters = PAPER_A, harmonics: tuple[int, ...] | None = None) -> None:

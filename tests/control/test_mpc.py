@@ -159,3 +159,13 @@ def test_a_law_without_solution_inside_the_box_is_an_error():
     controller = EMPSCController(lambda sigma: None, problem)
     with pytest.raises(SigmaOutOfRangeError, match="no solution"):
         controller.update(SpeedPlant().sample(), 10.0)
+
+
+def test_explicit_constructor_compiles_the_law_the_online_controller_solves():
+    compiled, online = EMPSCController.explicit(N_p=2), OnlineMPCController(N_p=2)
+    plant_a, plant_b = SpeedPlant(load=0.05), SpeedPlant(load=0.05)
+    a, b = plant_a.sample(), plant_b.sample()
+    for _ in range(300):
+        u_a, u_b = compiled.update(a, 150.0), online.update(b, 150.0)
+        assert u_a == pytest.approx(u_b, abs=1e-5)
+        a, b = plant_a.step(u_a), plant_b.step(u_b)
