@@ -13,7 +13,7 @@ import re
 import numpy as np
 
 from ._settings import C_FLOAT_MEMBERSHIP_TOL, MEMBERSHIP_TOL
-from .tree import SearchTree, law_arrays
+from .tree import SearchTree, law_arrays, split_bounds
 
 _IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 #: Numbers per line of an initialiser, to keep the files readable in a diff.
@@ -92,10 +92,11 @@ def export_c(
             raise ValueError(f"{label} has non-finite entries, which C99 literals cannot express")
 
     tol = C_FLOAT_MEMBERSHIP_TOL if float_type == "float" else MEMBERSHIP_TOL
+    lower_bound, upper_bound, rows_A, rows_bound = split_bounds(A_F, b_F + tol)
     upper = name.upper()
     real = f"{name}_float"
     table_bytes = np.dtype(np.float32 if float_type == "float" else np.float64).itemsize * (
-        K.size + k.size + A_F.size + b_F.size + tree.normal.size + tree.offset.size
+        K.size + k.size + rows_A.size + rows_bound.size + tree.normal.size + tree.offset.size
     ) + np.dtype(np.int16 if _child_type(tree) == "int16_t" else np.int32).itemsize * 2 * tree.n_nodes
 
     header = f"""\
@@ -129,12 +130,14 @@ int {name}_evaluate(const {real} *theta, {real} *out);
     ]
     if tree.n_nodes:
         parts.append("#include <stdint.h>\n")
-    parts.append(
-        f"\n#define N_F {b_F.size}\n\n"
-        f"/* Feasible set: theta is accepted when A_F theta <= F_bound = b_F + {tol!r} (scaled units). */\n"
-        f"static const {real} A_F[N_F][{upper}_N_THETA] = {_initialiser(A_F, literal, '')};\n"
-        f"static const {real} F_bound[N_F] = {_initialiser(b_F + tol, literal, '')};\n"
-    )
+    if rows_bound.size:
+        parts.append(
+            f"\n#define N_F {rows_bound.size}\n\n"
+            "/* Feasible set, the rows on more than one coordinate: theta is accepted when\n"
+            f" * A_F theta <= F_bound = b_F + {tol!r} (scaled units). */\n"
+            f"static const {real} A_F[N_F][{upper}_N_THETA] = {_initialiser(rows_A, literal, '')};\n"
+            f"static const {real} F_bound[N_F] = {_initialiser(rows_bound, literal, '')};\n"
+        )
     if tree.n_nodes:
         children = np.stack([tree.left, tree.right], axis=1)
         parts.append(
@@ -151,6 +154,31 @@ int {name}_evaluate(const {real} *theta, {real} *out);
         f"static const {real} gain[{upper}_N_LAWS][{upper}_N_OUT][{upper}_N_THETA] = "
         f"{_initialiser(K, literal, '')};\n"
         f"static const {real} bias[{upper}_N_LAWS][{upper}_N_OUT] = {_initialiser(k, literal, '')};\n"
+    )
+    intervals = [
+        f"theta[{i}] >= {literal(lo)}" if hi == np.inf else
+        f"theta[{i}] <= {literal(hi)}" if lo == -np.inf else
+        f"theta[{i}] >= {literal(lo)} && theta[{i}] <= {literal(hi)}"
+        for i, (lo, hi) in enumerate(zip(lower_bound, upper_bound, strict=True))
+        if np.isfinite(lo) or np.isfinite(hi)
+    ]
+    # Written as !(…) so that a NaN in theta, which fails every comparison, is rejected too.
+    bounds = (
+        "    /* Bounds on single coordinates of the feasible set, b_F + tolerance folded in. */\n"
+        "    if (!(" + "\n          && ".join(intervals) + ")) {\n        return 1;\n    }\n"
+        if intervals else ""
+    )
+    general = (
+        "    for (i = 0; i < N_F; ++i) {\n"
+        "        s = 0;\n"
+        f"        for (j = 0; j < {upper}_N_THETA; ++j) {{\n"
+        "            s += A_F[i][j] * theta[j];\n"
+        "        }\n"
+        "        if (!(s <= F_bound[i])) {\n"
+        "            return 1;\n"
+        "        }\n"
+        "    }\n"
+        if rows_bound.size else ""
     )
     descent = (
         f"    for (d = 0; d < {upper}_DEPTH && node >= 0; ++d) {{\n"
@@ -171,17 +199,7 @@ int {name}_evaluate(const {real} *theta, {real} *out)
     int node = {tree.root};
     {real} s;
 
-    for (i = 0; i < N_F; ++i) {{
-        s = 0;
-        for (j = 0; j < {upper}_N_THETA; ++j) {{
-            s += A_F[i][j] * theta[j];
-        }}
-        /* Written as !(s <= bound) so that a NaN in theta is rejected too. */
-        if (!(s <= F_bound[i])) {{
-            return 1;
-        }}
-    }}
-{descent}    node = -node - 1;
+{bounds}{general}{descent}    node = -node - 1;
     for (i = 0; i < {upper}_N_OUT; ++i) {{
         s = bias[node][i];
         for (j = 0; j < {upper}_N_THETA; ++j) {{

@@ -566,6 +566,27 @@ def law_arrays(
     return K, k, A_F, b_F
 
 
+def split_bounds(
+    A: np.ndarray, bound: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """{θ : A θ ≤ bound} as per-coordinate bounds  lower ≤ θ ≤ upper  and the remaining general rows.
+
+    Rows with one non-zero coefficient bound one coordinate; folded into one interval per coordinate
+    they cost two comparisons instead of a dot product each (about half of F is the parameter box).
+    Coordinates without such a row get infinite bounds. Returns (lower, upper, A_general, b_general).
+    """
+    support = np.count_nonzero(A, axis=1)
+    lower, upper = np.full(A.shape[1], -np.inf), np.full(A.shape[1], np.inf)
+    for row, value in zip(A[support == 1], bound[support == 1], strict=True):
+        i = int(np.flatnonzero(row)[0])
+        if row[i] > 0:
+            upper[i] = min(upper[i], value / row[i])
+        else:
+            lower[i] = max(lower[i], value / row[i])
+    general = support > 1
+    return lower, upper, A[general], bound[general]
+
+
 def point_evaluator(
     tree: SearchTree, laws_K: np.ndarray, laws_k: np.ndarray, A_F: np.ndarray, bound_F: np.ndarray
 ) -> Callable[[Sequence[float]], list[float] | None]:
@@ -583,16 +604,7 @@ def point_evaluator(
     laws = tuple(
         tuple((float(k[j, i]), *K[j, i].tolist()) for i in range(K.shape[1])) for j in range(K.shape[0])
     )
-    # Rows with one non-zero coefficient are bounds on one coordinate: folded into one chained
-    # comparison per coordinate they cost a fraction of a general row (about half of F is the box).
-    support = np.count_nonzero(A_F, axis=1)
-    lower, upper = np.full(ntheta, -np.inf), np.full(ntheta, np.inf)
-    for row, bound in zip(A_F[support == 1], bound_F[support == 1], strict=True):
-        i = int(np.flatnonzero(row)[0])
-        if row[i] > 0:
-            upper[i] = min(upper[i], bound / row[i])
-        else:
-            lower[i] = max(lower[i], bound / row[i])
+    lower, upper, general_A, general_bound = split_bounds(A_F, bound_F)
     intervals = [
         f"{float(lower[i])!r} <= t{i}" if upper[i] == np.inf else
         f"t{i} <= {float(upper[i])!r}" if lower[i] == -np.inf else
@@ -600,9 +612,8 @@ def point_evaluator(
         for i in range(ntheta) if np.isfinite(lower[i]) or np.isfinite(upper[i])
     ]
     box = f"    if not ({' and '.join(intervals)}):\n        return None\n" if intervals else ""
-    general = support > 1
     feasible = tuple(
-        (*row, c) for row, c in zip(A_F[general].tolist(), bound_F[general].tolist(), strict=True)
+        (*row, c) for row, c in zip(general_A.tolist(), general_bound.tolist(), strict=True)
     )
     source = (
         "def f(theta):\n"
