@@ -73,30 +73,30 @@ def load(url: str, rate: float, seconds: float) -> dict:
     }
 
 
+def _load_from_another_process(url: str, seconds: float) -> dict:
+    child = subprocess.run(
+        [sys.executable, "-m", "tests.benchmarks.bench_synthesis", "--load", url, str(RATE), str(seconds)],
+        cwd=REPO_ROOT,
+        capture_output=True,
+        text=True,
+        timeout=seconds + 60,
+    )
+    if child.returncode != 0:
+        raise RuntimeError(child.stderr)
+    return json.loads(child.stdout)
+
+
 def bench_manifest_get(folder: Path, seconds: float) -> dict:
+    """The manifest GET under load, and /healthz the same way: the floor of the HTTP stack on this host,
+    so that what the manifest adds can be told apart from what a busy machine adds to every request."""
     server = Server(store=folder / "store-get", log=folder / "get.log").start()
     try:
         with server.client() as client:
             job = wait_job(client, client.post("/v1/controllers", json=TINY).json())
-        url = f"{server.url}/v1/controllers/tiny/versions/{job['version']}"
-        child = subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "tests.benchmarks.bench_synthesis",
-                "--load",
-                url,
-                str(RATE),
-                str(seconds),
-            ],
-            cwd=REPO_ROOT,
-            capture_output=True,
-            text=True,
-            timeout=seconds + 60,
+        result = _load_from_another_process(
+            f"{server.url}/v1/controllers/tiny/versions/{job['version']}", seconds
         )
-        if child.returncode != 0:
-            raise RuntimeError(child.stderr)
-        result = json.loads(child.stdout)
+        result["healthz_same_load"] = _load_from_another_process(f"{server.url}/healthz", seconds)
     finally:
         server.stop()
     result["meets_p99_target"] = result["p99_ms"] < P99_TARGET_S * 1e3 and result["errors"] == 0
