@@ -65,7 +65,9 @@ class ActiveSetAlgebra:
         """Optimiser, multipliers and region inequalities of ``active`` (which must satisfy LICQ)."""
         p = self.problem
         idx = list(active)
-        inactive = np.setdiff1d(np.arange(p.m), idx)
+        mask = np.ones(p.m, dtype=bool)
+        mask[idx] = False
+        inactive = np.flatnonzero(mask)
         if idx:
             A_a = p.A[idx]
             M = A_a @ self.Hinv_A[:, idx]

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import piqp
-from scipy.optimize import linprog
 
+from ._lp import linprog
 from .problem import MPQP
 
 #: piqp tolerances for point solves; tight, because the active set is read off the solution.
@@ -49,13 +49,9 @@ class PointSolver:
 
 def _feasible_point_or_none(p: MPQP, theta: np.ndarray, z: np.ndarray) -> np.ndarray | None:
     n = p.nz
-    result = linprog(
-        np.r_[np.zeros(n), 1.0],
-        A_ub=np.hstack([p.A, -np.ones((p.m, 1))]),
-        b_ub=p.b + p.B @ theta,
-        bounds=[(None, None)] * n + [(None, None)],
-        method="highs",
-    )
-    if result.status == 0 and result.x[-1] <= 1e-9:
+    # min t s.t. A z − t ≤ b + Bθ, t ≥ −1: the QP is feasible iff t* ≤ 0.
+    x = linprog(np.r_[np.zeros(n), 1.0], np.hstack([p.A, -np.ones((p.m, 1))]), p.b + p.B @ theta,
+                np.r_[np.full(n, -np.inf), -1.0], np.full(n + 1, np.inf))
+    if x is not None and x[-1] <= 1e-9:
         return z
     return None

@@ -5,8 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import linprog
 
+from ._lp import linprog
 from ._settings import RADIUS_TOL, REDUNDANCY_TOL
 
 #: Upper bound on the Chebyshev radius in the LPs, which keeps them bounded for unbounded sets.
@@ -32,11 +32,22 @@ def unique_rows(A: np.ndarray, b: np.ndarray) -> np.ndarray:
 
     Of parallel rows with the same normal the tightest is kept.
     """
-    if A.shape[0] == 0:
-        return np.zeros(0, dtype=int)
     order = np.argsort(b, kind="stable")
-    _, first = np.unique(np.round(A[order], 12), axis=0, return_index=True)
-    return np.sort(order[first])
+    keys = np.round(A[order], 12) + 0.0  # + 0.0 folds −0.0 into 0.0, so equal rows hash alike
+    first: dict[bytes, int] = {}
+    for position, key in zip(order.tolist(), keys, strict=True):
+        first.setdefault(key.tobytes(), position)
+    return np.array(sorted(first.values()), dtype=int)
+
+
+def _free(n: int) -> np.ndarray:
+    """Lower bounds of (θ, r): θ free, r free."""
+    return np.full(n + 1, -np.inf)
+
+
+def _capped(n: int) -> np.ndarray:
+    """Upper bounds of (θ, r): θ free, r ≤ the cap that keeps the LP bounded."""
+    return np.r_[np.full(n, np.inf), _RADIUS_CAP]
 
 
 def chebyshev(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray | None, float]:
@@ -47,16 +58,10 @@ def chebyshev(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray | None, float]:
     n = A.shape[1]
     cost = np.zeros(n + 1)
     cost[-1] = -1.0
-    result = linprog(
-        cost,
-        A_ub=np.hstack([A, np.ones((A.shape[0], 1))]),
-        b_ub=b,
-        bounds=[(None, None)] * n + [(None, _RADIUS_CAP)],
-        method="highs",
-    )
-    if result.status != 0:
+    x = linprog(cost, np.hstack([A, np.ones((A.shape[0], 1))]), b, _free(n), _capped(n))
+    if x is None:
         return None, -np.inf
-    return result.x[:n], float(result.x[-1])
+    return x[:n], float(x[-1])
 
 
 @dataclass(frozen=True)
@@ -88,17 +93,10 @@ def facets(A: np.ndarray, b: np.ndarray, candidates: np.ndarray | None = None) -
         widths = np.linalg.norm(projected, axis=1)
         others = np.ones(A.shape[0], dtype=bool)
         others[i] = False
-        result = linprog(
-            cost,
-            A_ub=np.hstack([A[others], widths[others, None]]),
-            b_ub=b[others],
-            A_eq=np.hstack([a_i, 0.0])[None, :],
-            b_eq=[b[i]],
-            bounds=[(None, None)] * n + [(None, _RADIUS_CAP)],
-            method="highs",
-        )
-        if result.status == 0 and result.x[-1] > RADIUS_TOL:
-            found.append(Facet(int(i), result.x[:n], float(result.x[-1])))
+        x = linprog(cost, np.hstack([A[others], widths[others, None]]), b[others], _free(n), _capped(n),
+                    A_eq=np.hstack([a_i, 0.0])[None, :], b_eq=np.array([b[i]]))
+        if x is not None and x[-1] > RADIUS_TOL:
+            found.append(Facet(int(i), x[:n], float(x[-1])))
     return found
 
 

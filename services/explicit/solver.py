@@ -19,9 +19,9 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import linprog
 
 from . import polytope
+from ._lp import linprog
 from ._settings import FACET_STEP, MEMBERSHIP_TOL, RADIUS_TOL, SolverSettings
 from .active_set import ActiveSetAlgebra, ActiveSetLaw
 from .errors import InfeasibleProblemError, InvalidProblemError, RegionLimitExceeded, TimeLimitExceeded
@@ -41,6 +41,13 @@ _TOUCH_TOL = 1e-6
 _COVERAGE_SAMPLES_PER_DIM = 400
 #: Perturbed tries from a point whose identified active set gives a lower-dimensional region.
 _PERTURB_TRIES = 5
+
+
+def _law_key(law: ActiveSetLaw) -> bytes:
+    """A hash key of the optimiser z = Kθ + k, to 9 significant digits of its largest coefficient."""
+    coefficients = np.concatenate([law.K.ravel(), law.k])
+    scale = max(float(np.abs(coefficients).max(initial=0.0)), 1e-300)
+    return (np.round(coefficients / scale, 9) + 0.0).tobytes()
 
 
 class _RowStore:
@@ -96,6 +103,7 @@ class _Explorer:
         self.started = time.perf_counter()
         self.rows = _RowStore(problem.ntheta)
         self.region_of_active: dict[tuple[int, ...], int] = {}
+        self.regions_of_law: dict[bytes, list[int]] = {}
         self.rng = np.random.default_rng(0)
         self._facet_points: dict[int, list[np.ndarray]] = {}
 
@@ -153,6 +161,13 @@ class _Explorer:
             center, radius = polytope.chebyshev(A, b)
             if center is None or radius < RADIUS_TOL:
                 return None
+        # z*(θ) is unique, so two active sets whose regions overlap in their interiors (a constraint
+        # duplicated, or a positive multiple of another) have the same affine law: keep the first region.
+        key = _law_key(law)
+        for other in self.regions_of_law.get(key, ()):
+            if self._contains(other, center, tol=-0.5 * radius):
+                self.region_of_active[active] = other
+                return other
         # Rows that the parameter box alone implies cannot be facets; skipping them saves LPs.
         box_max = np.abs(A).sum(axis=1)
         candidates = np.flatnonzero((box_max > b - 1e-12) | (kind == 2))
@@ -166,6 +181,7 @@ class _Explorer:
         number = len(self.regions) - 1
         self.rows.append(region.A, region.b, number)
         self.region_of_active[active] = number
+        self.regions_of_law.setdefault(key, []).append(number)
         self._facet_points[number] = [f.point for f in found]
         for j in range(rows.size):
             self.queue.append((number, j))
@@ -282,13 +298,12 @@ class _Explorer:
             np.hstack([np.zeros((self.P.shape[0], n)), self.P, np.ones((self.P.shape[0], 1))]),
         ])
         b_ub = np.concatenate([p.b, self.p])
-        result = linprog(cost, A_ub=A_ub, b_ub=b_ub, bounds=[(None, None)] * (n + p.ntheta) + [(None, 1.0)],
-                         method="highs")
-        if result.status != 0 or result.x[-1] < -MEMBERSHIP_TOL:
+        x = linprog(cost, A_ub, b_ub, np.full(cost.size, -np.inf), np.r_[np.full(cost.size - 1, np.inf), 1.0])
+        if x is None or x[-1] < -MEMBERSHIP_TOL:
             raise InfeasibleProblemError(
                 "no parameter in the parameter set admits a feasible z: check b, B and the parameter box"
             )
-        return result.x[n:n + p.ntheta]
+        return x[n:n + p.ntheta]
 
     def feasible_set(self) -> tuple[np.ndarray, np.ndarray]:
         """𝓕 = {s : A_𝓕 s ≤ b_𝓕}: the parameter set and the boundary facets found so far, deduplicated."""

@@ -1,0 +1,71 @@
+"""Small dense LPs through HiGHS' own Python binding.
+
+scipy's ``linprog`` wraps the same solver but spends most of a small LP's time validating its
+arguments (about ten times the solve itself on the polytopes met here), and the exploration solves
+one or more LPs per region.
+"""
+
+from __future__ import annotations
+
+import threading
+
+import highspy
+import numpy as np
+from highspy import _core as highs_core
+
+_INF = highspy.kHighsInf
+_local = threading.local()
+
+
+def _solver() -> highs_core._Highs:
+    solver = getattr(_local, "solver", None)
+    if solver is None:
+        # The bare binding: highspy.Highs adds a banner on stdout and callback plumbing per solve.
+        solver = highs_core._Highs()
+        solver.setOptionValue("output_flag", False)
+        _local.solver = solver
+    return solver
+
+
+def linprog(
+    cost: np.ndarray,
+    A_ub: np.ndarray,
+    b_ub: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    A_eq: np.ndarray | None = None,
+    b_eq: np.ndarray | None = None,
+) -> np.ndarray | None:
+    """argmin costᵀx s.t. A_ub x ≤ b_ub, A_eq x = b_eq, lower ≤ x ≤ upper (±inf allowed).
+
+    Returns None unless HiGHS reports an optimum (infeasible, unbounded or failed).
+    """
+    n = cost.size
+    rows = A_ub if A_eq is None else np.vstack([A_ub, A_eq])
+    row_lower = np.full(A_ub.shape[0], -_INF)
+    row_upper = np.asarray(b_ub, dtype=float)
+    if A_eq is not None:
+        row_lower = np.concatenate([row_lower, b_eq])
+        row_upper = np.concatenate([row_upper, b_eq])
+    lp = highspy.HighsLp()
+    lp.num_col_ = n
+    lp.num_row_ = rows.shape[0]
+    lp.col_cost_ = np.asarray(cost, dtype=float)
+    lp.col_lower_ = np.where(np.isfinite(lower), lower, -_INF)
+    lp.col_upper_ = np.where(np.isfinite(upper), upper, _INF)
+    lp.row_lower_ = row_lower
+    lp.row_upper_ = row_upper
+    matrix = lp.a_matrix_
+    matrix.format_ = highspy.MatrixFormat.kRowwise
+    matrix.num_col_ = n
+    matrix.num_row_ = rows.shape[0]
+    matrix.start_ = np.arange(0, rows.size + 1, n, dtype=np.int32)
+    matrix.index_ = np.tile(np.arange(n, dtype=np.int32), rows.shape[0])
+    matrix.value_ = np.ascontiguousarray(rows, dtype=float).ravel()
+    solver = _solver()
+    solver.clearModel()
+    solver.passModel(lp)
+    solver.run()
+    if solver.getModelStatus() != highspy.HighsModelStatus.kOptimal:
+        return None
+    return np.array(solver.getSolution().col_value)
