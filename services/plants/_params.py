@@ -54,6 +54,11 @@ class PMSMParams:
     J: total inertia (kg·m²); F: viscous friction (Nm·s/rad), paper A (2).
     u_DC: DC-bus voltage (V).
     i_max: current limit (A).
+
+    With these values, i_d = 0 and the SV-PWM linear range, the drive cannot hold paper A's 3000 rpm:
+    friction F ω needs i_q = 3.1 A there, and R_s i_q + ω_e ψ_f with ω_e L_q i_q ask for 18.0 V against
+    u_DC/√3 = 13.9 V. The steady speed tops out at 2354 rpm unloaded and 1919 rpm with 0.1 Nm of load
+    (tests/plants/test_current_loop.py checks the limit).
     """
 
     p: int = 5

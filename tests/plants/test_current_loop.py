@@ -71,3 +71,22 @@ def test_anti_windup_holds_the_integrators_inside_the_voltage_range() -> None:
     # back to 1 A: the integral mode (K_i/(K_p + R_s) ≈ 1/ms after the saturation) brings it home
     t, i_q, _ = _run(drive, 1.0, 12)
     assert np.all(np.abs(i_q[t - t[0] >= 5e-3] - 1.0) < 0.05)
+
+
+def _steady_voltage(params: PMSMParams, omega_m: float, T_L: float) -> float:
+    """|u| (V) that holds ω_m against friction and T_L with i_d = 0, from paper A (1), (2), (4)."""
+    i_q = (params.F * omega_m + T_L) / params.K_t
+    w_e = params.p * omega_m
+    return math.hypot(params.R_s * i_q + w_e * params.psi_f, w_e * params.L_q * i_q)
+
+
+def test_table_2_drive_is_voltage_limited_below_3000_rpm() -> None:
+    p = PMSMParams()
+    rpm = 2.0 * math.pi / 60.0
+    assert _steady_voltage(p, 2354.0 * rpm, 0.0) == pytest.approx(U_MAX, rel=1e-3)
+    assert _steady_voltage(p, 1919.0 * rpm, 0.1) == pytest.approx(U_MAX, rel=1e-3)
+    # and the drive itself stalls there: a 3000 rpm request under full current ends near 2354 rpm
+    drive = PMSMDrive(ripple=RippleConfig.none(), config=QUIET)
+    for _ in range(1600):
+        _, truth = drive.step(p.i_max)
+    assert 2200.0 * rpm < truth.omega_m[-1] < 2354.0 * rpm
