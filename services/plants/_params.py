@@ -31,9 +31,10 @@ CURRENT_BANDWIDTH_HZ = 1000.0
 #: Incremental encoder resolution (counts per mechanical revolution), paper A Section V.
 ENCODER_COUNTS = 20000
 #: Longest FOAW window, in speed-loop samples (40 ms at T_s = 0.5 ms). Paper A does not give it; it is
-#: part of the calibration (services/plants/calibration.py): at 20 samples the encoder quantum alone,
-#: through the PI speed loop's K_p = 4.3 A·s/rad, gives TRF 54 % at 2000 rpm with every ripple source
-#: off, above the 37.5 % of Table 5; at 80 the floor is 26 %.
+#: part of the calibration (services/plants/calibration.py). With every ripple source off, the encoder
+#: quantum alone, through the PI speed loop's K_p = 4.3 A·s/rad, gives at 2000 rpm (window 1–3 s):
+#: TRF 231 % and SR 9 rpm at 20 samples (the windows collapse and the loop stays noisy), TRF 37.7 % at
+#: 40, and TRF 33.9 % at 80, which leaves room for the physical ripple under Table 5's 37.5 %.
 FOAW_WINDOW_MAX = 80
 #: FOAW noise bound d, in encoder counts: a floor-quantised position is off by less than one count.
 FOAW_NOISE_BOUND_COUNTS = 1.0
