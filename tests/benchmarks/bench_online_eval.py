@@ -1,0 +1,165 @@
+"""Online evaluation of the EMPSC law (applied outputs only) against daqp and piqp, in one run.
+
+    .venv/bin/python -m tests.benchmarks.bench_online_eval [--horizon 8] [--points 2000]
+                                                           [--batch 1000000] [--repeats 5] [--quick]
+
+The law is ``solve(build_empsc_problem(N_p), outputs=APPLIED_OUTPUTS)`` (u_c and U_0, from which
+i_q_ref = U_0 − u_c). At the same σ, taken uniform in the parameter set (u_c1 ≤ u_c2), it measures:
+
+* ``law(σ)``: single-point Python evaluation (tree look-up + affine law), one call per point;
+* ``daqp.solve``: the online QP from scratch at each σ (q = f + Fσ, h = b + Bσ computed per call);
+* ``daqp.Model``: one workspace, ``update(f, bupper)`` + ``solve()`` per σ (warm-started);
+* ``piqp``: one ``DenseSolver``, ``update(c, h_u)`` + ``solve()`` per σ, default tolerances;
+* ``law.evaluate``: batch evaluation, points per second.
+
+Each timing is the best of ``repeats`` passes over the same points, per point. Every solver's
+applied outputs are compared with the law's (max abs difference). Targets (issue 2 §5): single point
+≥ 4× faster than daqp and piqp; batch ≥ 1e6 points/s. Writes ``out/bench/online_eval.{csv,md,json}``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+
+from tests.benchmarks import OUT_DIR, write_table
+
+FULL_HORIZON = 8
+QUICK_HORIZON = 2
+FULL_POINTS = 2000
+QUICK_POINTS = 200
+FULL_BATCH = 1_000_000
+QUICK_BATCH = 10_000
+TARGET_RATIO = 4.0
+TARGET_BATCH = 1e6
+COLUMNS = ("method", "us_per_point", "law_speedup", "max_diff", "failures")
+
+
+def sample_parameter_set(problem, rng: np.random.Generator, count: int) -> np.ndarray:
+    """σ uniform in the box with u_c1 ≤ u_c2 (the two are sorted), i.e. inside A_θ σ ≤ b_θ."""
+    sigma = rng.uniform(problem.theta_min, problem.theta_max, size=(count, problem.ntheta))
+    sigma[:, 4:6] = np.sort(sigma[:, 4:6], axis=1)
+    return sigma
+
+
+def _best(fn, repeats: int) -> tuple[float, object]:
+    best, out = np.inf, None
+    for _ in range(repeats):
+        start = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - start)
+    return best, out
+
+
+def main(quick: bool = False, *, horizon: int | None = None, n_points: int | None = None,
+         n_batch: int | None = None, repeats: int = 5) -> dict:
+    """Run the benchmark; ``quick``: N_p = 2, 200 points, batch of 10 000, output in out/bench/quick."""
+    import daqp
+    import piqp
+
+    from services.control.empsc import APPLIED_OUTPUTS, build_empsc_problem
+    from services.explicit import SolverSettings, solve
+
+    N_p = horizon or (QUICK_HORIZON if quick else FULL_HORIZON)
+    n_points = n_points or (QUICK_POINTS if quick else FULL_POINTS)
+    n_batch = n_batch or (QUICK_BATCH if quick else FULL_BATCH)
+    out_dir = OUT_DIR / "quick" if quick else OUT_DIR
+    outputs = list(APPLIED_OUTPUTS)
+    problem = build_empsc_problem(N_p=N_p)
+    start = time.perf_counter()
+    law = solve(problem, outputs=outputs, settings=SolverSettings(time_limit=300.0))
+    solve_seconds = time.perf_counter() - start
+
+    rng = np.random.default_rng(0)
+    sigma = sample_parameter_set(problem, rng, n_points)
+    H = np.array(problem.H)
+    f, F = np.array(problem.f), np.array(problem.F)
+    A, b, B = np.array(problem.A), np.array(problem.b), np.array(problem.B)
+    H_f, A_f = np.asfortranarray(H), np.asfortranarray(A)
+
+    def run_law():
+        return [law(s) for s in sigma]
+
+    def run_daqp_solve():
+        return [daqp.solve(H, f + F @ s, A, b + B @ s) for s in sigma]
+
+    model = daqp.Model()
+    model.setup(H, f + F @ sigma[0], A, b + B @ sigma[0])
+
+    def run_daqp_model():
+        out = []
+        for s in sigma:
+            model.update(f=f + F @ s, bupper=b + B @ s)
+            out.append(model.solve())
+        return out
+
+    solver = piqp.DenseSolver()
+    solver.settings.verbose = False
+    solver.setup(H_f, f + F @ sigma[0], None, None, A_f, None, b + B @ sigma[0])
+
+    def run_piqp():
+        out = []
+        for s in sigma:
+            solver.update(c=f + F @ s, h_u=b + B @ s)
+            status = solver.solve()
+            out.append((np.array(solver.result.x), status))
+        return out
+
+    t_law, law_values = _best(run_law, repeats)
+    law_values = np.array([np.full(len(outputs), np.nan) if v is None else v for v in law_values])
+    rows = [{"method": "law(σ)", "us_per_point": 1e6 * t_law / n_points, "law_speedup": 1.0,
+             "max_diff": 0.0, "failures": int(np.isnan(law_values).any(axis=1).sum())}]
+
+    def add(name: str, seconds: float, values: np.ndarray, failures: int) -> None:
+        diff = np.abs(values - law_values)
+        rows.append({"method": name, "us_per_point": 1e6 * seconds / n_points,
+                     "law_speedup": seconds / t_law, "max_diff": float(np.nanmax(diff)),
+                     "failures": failures})
+
+    t, res = _best(run_daqp_solve, repeats)
+    add("daqp.solve", t, np.array([r[0][outputs] for r in res]), sum(r[2] < 1 for r in res))
+    t, res = _best(run_daqp_model, repeats)
+    add("daqp.Model", t, np.array([r[0][outputs] for r in res]), sum(r[2] < 1 for r in res))
+    t, res = _best(run_piqp, repeats)
+    add("piqp", t, np.array([r[0][outputs] for r in res]),
+        sum(r[1] != piqp.Status.PIQP_SOLVED for r in res))
+
+    batch = sample_parameter_set(problem, rng, n_batch)
+    law.evaluate(batch[:1000])
+    t_batch, batch_values = _best(lambda: law.evaluate(batch), max(1, repeats // 2))
+    rate = n_batch / t_batch
+    rows.append({"method": f"law.evaluate ×{n_batch}", "us_per_point": 1e6 * t_batch / n_batch,
+                 "law_speedup": None, "max_diff": None,
+                 "failures": int(np.isnan(batch_values).any(axis=1).sum())})
+
+    fastest_online = min(r["law_speedup"] for r in rows[1:4])
+    summary = {
+        "N_p": N_p, "regions": law.n_regions, "laws": law.n_laws, "depth": law.depth,
+        "solve_seconds": solve_seconds, "points": n_points,
+        "single_us": 1e6 * t_law / n_points,
+        "speedup_vs_fastest_online": fastest_online,
+        "target_4x_met": bool(fastest_online >= TARGET_RATIO),
+        "batch_points_per_s": rate, "target_1e6_met": bool(rate >= TARGET_BATCH),
+    }
+    write_table("online_eval", COLUMNS, rows, [f"{k}: {v}" for k, v in summary.items()], out_dir)
+    (out_dir / "online_eval.json").write_text(json.dumps({"summary": summary, "rows": rows}, indent=1,
+                                                         default=str))
+    return {"summary": summary, "rows": rows}
+
+
+def _cli() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--horizon", type=int, default=None)
+    parser.add_argument("--points", type=int, default=None)
+    parser.add_argument("--batch", type=int, default=None)
+    parser.add_argument("--repeats", type=int, default=5)
+    args = parser.parse_args()
+    main(args.quick, horizon=args.horizon, n_points=args.points, n_batch=args.batch, repeats=args.repeats)
+
+
+if __name__ == "__main__":
+    _cli()
