@@ -30,6 +30,7 @@ import numpy as np
 
 from services.explicit import MPQP, ExplicitLaw
 from services.explicit.online import PointSolver
+from tests.benchmarks import OUT_DIR, write_table
 from tests.synthesis.problems import double_integrator_request
 from tests.synthesis.server import REPO_ROOT, Server, wait_job
 from tests.synthesis.test_api import TINY
@@ -191,6 +192,43 @@ def bench_paper_a(folder: Path, spec: dict) -> dict:
     return result
 
 
+def _table(results: dict, quick: bool) -> None:
+    get, many, paper = results["manifest_get"], results["concurrent_compiles"], results["paper_a"]
+    nan = float("nan")
+    rows = [
+        {
+            "measurement": "manifest GET p50 / p99 (ms)",
+            "value": f"{get['p50_ms']:.2f} / {get['p99_ms']:.2f}",
+            "target": f"p99 < {P99_TARGET_S * 1e3:g} at {RATE:g}/s",
+            "ok": get["meets_p99_target"],
+        },
+        {
+            "measurement": "/healthz same load p50 / p99 (ms)",
+            "value": f"{get['healthz_same_load']['p50_ms']:.2f} / {get['healthz_same_load']['p99_ms']:.2f}",
+            "target": "floor of the HTTP stack",
+            "ok": None,
+        },
+        {
+            "measurement": f"{many['compiles']} concurrent compiles (s, all correct)",
+            "value": f"{many['wall_seconds']:.2f}",
+            "target": "all correct",
+            "ok": many["all_correct"],
+        },
+        {
+            "measurement": "paper A end to end / synthesis (s)",
+            "value": f"{paper['end_to_end_seconds']:.2f} / {paper.get('synthesis_seconds', nan):.2f}",
+            "target": f"overhead {paper.get('overhead_seconds', nan):.2f} s",
+            "ok": paper["state"] == "succeeded",
+        },
+    ]
+    write_table(
+        "synthesis" + ("_quick" if quick else ""),
+        ["measurement", "value", "target", "ok"],
+        rows,
+        out_dir=None if quick else OUT_DIR,
+    )
+
+
 def main(quick: bool = False) -> dict:
     with tempfile.TemporaryDirectory(prefix="bench-synthesis-") as tmp:
         folder = Path(tmp)
@@ -199,6 +237,7 @@ def main(quick: bool = False) -> dict:
             "concurrent_compiles": bench_concurrent(folder, horizon=2 if quick else 4),
             "paper_a": bench_paper_a(folder, {"N_p": 2} if quick else {}),
         }
+    _table(results, quick)
     return results
 
 
