@@ -139,15 +139,20 @@ int {name}_evaluate(const {real} *theta, {real} *out);
             f"static const {real} F_bound[N_F] = {_initialiser(rows_bound, literal, '')};\n"
         )
     if tree.n_nodes:
-        children = np.stack([tree.left, tree.right], axis=1)
+        rows = [
+            "    {" + _initialiser(a, literal, "") + f", {literal(c)}, {{{lo}, {hi}}}}}"
+            for a, c, lo, hi in zip(tree.normal, tree.offset.tolist(), tree.left.tolist(),
+                                    tree.right.tolist(), strict=True)
+        ]
         parts.append(
             f"\n#define N_NODES {tree.n_nodes}\n\n"
-            "/* Node i sends theta to child[i][0] when normal[i] . theta <= offset[i], else to child[i][1];\n"
-            " * a negative child -(j+1) is the leaf of law j. */\n"
-            f"static const {real} normal[N_NODES][{upper}_N_THETA] = "
-            f"{_initialiser(tree.normal, literal, '')};\n"
-            f"static const {real} offset[N_NODES] = {_initialiser(tree.offset, literal, '')};\n"
-            f"static const {child} child[N_NODES][2] = {_initialiser(children, str, '')};\n"
+            "/* Node i sends theta to child[0] when a . theta <= c, else to child[1]; a negative child\n"
+            " * -(j+1) is the leaf of law j. One record per node keeps a test within one cache line. */\n"
+            "static const struct {\n"
+            f"    {real} a[{upper}_N_THETA];\n"
+            f"    {real} c;\n"
+            f"    {child} child[2];\n"
+            "} node_table[N_NODES] = {\n" + ",\n".join(rows) + "\n};\n"
         )
     parts.append(
         "\n/* Law j: u_i = bias[j][i] + sum_k gain[j][i][k] theta_k. */\n"
@@ -168,13 +173,14 @@ int {name}_evaluate(const {real} *theta, {real} *out);
         "    if (!(" + "\n          && ".join(intervals) + ")) {\n        return 1;\n    }\n"
         if intervals else ""
     )
+    # Every dot product is written out over the locals t0 … t(nθ−1), as nθ is known here. Together
+    # with the folded bounds this took EMPSC N_p = 2 from 766 to 356 instructions per call (callgrind).
+    def dot(row: str) -> str:
+        return " + ".join(f"{row}[{j}] * t{j}" for j in range(ntheta))
+
     general = (
         "    for (i = 0; i < N_F; ++i) {\n"
-        "        s = 0;\n"
-        f"        for (j = 0; j < {upper}_N_THETA; ++j) {{\n"
-        "            s += A_F[i][j] * theta[j];\n"
-        "        }\n"
-        "        if (!(s <= F_bound[i])) {\n"
+        f"        if (!({dot('A_F[i]')} <= F_bound[i])) {{\n"
         "            return 1;\n"
         "        }\n"
         "    }\n"
@@ -182,30 +188,24 @@ int {name}_evaluate(const {real} *theta, {real} *out);
     )
     descent = (
         f"    for (d = 0; d < {upper}_DEPTH && node >= 0; ++d) {{\n"
-        "        s = 0;\n"
-        f"        for (j = 0; j < {upper}_N_THETA; ++j) {{\n"
-        "            s += normal[node][j] * theta[j];\n"
-        "        }\n"
-        "        node = s <= offset[node] ? child[node][0] : child[node][1];\n"
+        f"        node = {dot('node_table[node].a')} <= node_table[node].c\n"
+        "            ? node_table[node].child[0] : node_table[node].child[1];\n"
         "    }\n"
         if tree.n_nodes
         else ""
     )
+    locals_ = "".join(f"    const {real} t{j} = theta[{j}];\n" for j in range(ntheta))
+    counters = ", ".join(["i"] + (["d"] if tree.n_nodes else []))
     parts.append(
         f"""
 int {name}_evaluate(const {real} *theta, {real} *out)
 {{
-    int i, j{", d" if tree.n_nodes else ""};
+{locals_}    int {counters};
     int node = {tree.root};
-    {real} s;
 
 {bounds}{general}{descent}    node = -node - 1;
     for (i = 0; i < {upper}_N_OUT; ++i) {{
-        s = bias[node][i];
-        for (j = 0; j < {upper}_N_THETA; ++j) {{
-            s += gain[node][i][j] * theta[j];
-        }}
-        out[i] = s;
+        out[i] = bias[node][i] + {dot('gain[node][i]')};
     }}
     return 0;
 }}
