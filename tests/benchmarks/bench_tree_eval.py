@@ -1,4 +1,4 @@
-"""Online evaluation of paper A's EMPSC law: Python single point and batch, compiled C, and QP solvers.
+"""Point location and evaluation of paper A's EMPSC law: Python single point and batch, compiled C.
 
     .venv/bin/python -m tests.benchmarks.bench_tree_eval [--horizon 8] [--points 20000] [--quick]
 
@@ -9,12 +9,12 @@ uniform in the parameter box, kept where the law is defined (σ ∈ F). Rows:
 * ``python law(σ)`` — ``law(σ)`` from an ndarray to an ndarray, feasible-set test included;
 * ``python batch`` — ``law.evaluate`` on the whole batch (and ``tree.locate_batch`` alone);
 * ``C double`` / ``C float`` — the exported evaluator compiled with ``gcc -O2``, timed over the points
-  in memory, and its instructions per call counted by ``valgrind --tool=callgrind``;
-* ``daqp`` / ``piqp`` — the same QP solved at the same σ (solve call only; forming f + Fσ and
-  b + Bσ is not timed), when installed.
+  in memory, and its instructions per call counted by ``valgrind --tool=callgrind``.
+
+The comparison with online QP solvers (daqp, piqp) is ``bench_online_eval``.
 
 Times are per point, the best of ``REPEATS`` runs. Writes ``out/bench/tree_eval.{csv,md}``.
-Targets (issue 2 §5): single point ≥ 4× faster than daqp and piqp, batch ≥ 1e6 points/s, C < 100 ns.
+Targets (issue 2 §5): batch ≥ 1e6 points/s, C < 100 ns per point.
 """
 
 from __future__ import annotations
@@ -44,7 +44,7 @@ REPEATS = 5
 CFLAGS = ["-std=c99", "-O2", "-Wall", "-Werror"]
 #: Seconds any compiler, driver or valgrind run may take.
 RUN_TIMEOUT = 600
-COLUMNS = ("evaluator", "ns_per_point", "points_per_s", "instructions", "speed-up_vs_daqp", "note")
+COLUMNS = ("evaluator", "ns_per_point", "points_per_s", "instructions", "note")
 
 DRIVER = r"""
 #define _POSIX_C_SOURCE 199309L
@@ -150,36 +150,6 @@ def _callgrind_instructions(binary: pathlib.Path, points: np.ndarray, function: 
     return int(match.group(1).replace(",", "")) / len(points)
 
 
-def _qp_solvers(problem, points: np.ndarray) -> dict[str, float]:
-    """Seconds per solve of the same QP at each point, by daqp and piqp where installed."""
-    data = [(problem.f + problem.F @ s, problem.b + problem.B @ s) for s in points]
-    times: dict[str, float] = {}
-    try:
-        import daqp
-    except ImportError:
-        daqp = None
-    if daqp is not None:
-        H, A = np.array(problem.H), np.array(problem.A)
-        lower = np.full(problem.m, -1e30)
-        sense = np.zeros(problem.m, dtype=np.int32)
-        times["daqp"] = _time_loop(lambda fb: daqp.solve(H, fb[0], A, fb[1], lower, sense), data)
-    try:
-        import piqp
-    except ImportError:
-        piqp = None
-    if piqp is not None:
-        solver = piqp.DenseSolver()
-        solver.setup(np.asfortranarray(problem.H), data[0][0], G=np.asfortranarray(problem.A),
-                     h_u=data[0][1])
-
-        def solve(fb) -> None:
-            solver.update(c=fb[0], h_u=fb[1])
-            solver.solve()
-
-        times["piqp"] = _time_loop(solve, data)
-    return times
-
-
 def main(quick: bool = False, *, horizon: int | None = None, n_points: int | None = None) -> dict:
     """Run the benchmark; ``quick``: N_p = 2, 500 points, a 1e4-point batch, output in out/bench/quick."""
     from services.control.empsc import APPLIED_OUTPUTS, build_empsc_problem
@@ -201,8 +171,6 @@ def main(quick: bool = False, *, horizon: int | None = None, n_points: int | Non
     points = inside[:n_points]
     batch = np.resize(inside, (n_batch, problem.ntheta))
 
-    qp = _qp_solvers(problem, points)
-    daqp_seconds = qp.get("daqp")
     rows: list[dict] = []
 
     def row(name: str, seconds: float, note: str = "", instructions: float | None = None) -> None:
@@ -211,7 +179,6 @@ def main(quick: bool = False, *, horizon: int | None = None, n_points: int | Non
             "ns_per_point": round(seconds * 1e9, 1),
             "points_per_s": f"{1.0 / seconds:.3g}",
             "instructions": None if instructions is None else round(instructions, 1),
-            "speed-up_vs_daqp": None if daqp_seconds is None else round(daqp_seconds / seconds, 2),
             "note": note,
         })
 
@@ -230,8 +197,6 @@ def main(quick: bool = False, *, horizon: int | None = None, n_points: int | Non
                 count = _callgrind_instructions(binary, points[:CALLGRIND_POINTS],
                                                 f"empsc_{float_type}_evaluate")
                 row(f"C {float_type}", ns * 1e-9, f"gcc -O2; {failed} calls said outside", count)
-    for name, seconds in qp.items():
-        row(name, seconds, "QP solve call only")
 
     notes = [
         f"EMPSC N_p = {horizon}: {law.n_regions} regions, {law.n_laws} laws, tree depth {tree.depth}, "
