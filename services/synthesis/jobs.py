@@ -209,9 +209,14 @@ class JobManager:
         existing = self.store.find(
             prepared.name, spec_sha256=prepared.spec_sha256, compiler_sha256=compiler_fingerprint()
         )
+        regions = (
+            int(self.store.manifest(prepared.name, existing)["n_regions"]) if existing is not None else 0
+        )
         with self._lock:
             if existing is not None:
-                job = self._new_job(prepared, state=JobState.succeeded, version=existing, reused=True)
+                job = self._new_job(
+                    prepared, state=JobState.succeeded, version=existing, reused=True, progress=regions
+                )
                 return Job(**asdict(job))
             for job in self._jobs.values():
                 if (
@@ -265,6 +270,7 @@ class JobManager:
         state: JobState = JobState.queued,
         version: int | None = None,
         reused: bool = False,
+        progress: int = 0,
     ) -> Job:
         job = Job(
             id=secrets.token_hex(16),
@@ -274,6 +280,7 @@ class JobManager:
             state=state,
             version=version,
             reused=reused,
+            progress=progress,
         )
         if state in TERMINAL:
             job.finished = job.created

@@ -58,6 +58,7 @@ def test_compile_browse_and_dedupe(server):
         # The same spec again: stored once, the existing version comes back at once.
         again = client.post("/v1/controllers", json=TINY).json()
         assert again["state"] == "succeeded" and again["reused"] and again["version"] == 1
+        assert again["progress"] == 9
         # A spec with only its defaults spelled out is the same spec.
         spelled = json.loads(json.dumps(TINY))
         spelled["spec"]["limits"] = {"max_regions": 20000}
