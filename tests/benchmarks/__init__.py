@@ -216,16 +216,20 @@ def check_against_piqp(problem: Any, points: np.ndarray, values: np.ndarray,
     """Compare solver values at ``points`` with piqp (``tests.explicit.oracle``).
 
     Returns the max relative error where both are feasible (over ``outputs`` of z, default all),
-    the count of feasibility disagreements more than ``BOUNDARY_MARGIN`` from the boundary, and
-    how many points were compared.
+    the count of feasibility disagreements more than ``BOUNDARY_MARGIN`` from the boundary, how
+    many points were compared, and at how many the oracle itself failed.
     """
     from tests.explicit.oracle import PiqpOracle, feasibility_margin, relative_error, solve_qp
 
     oracle = PiqpOracle()
     selected = slice(None) if outputs is None else list(outputs)
-    worst, mismatch, compared = 0.0, 0, 0
+    worst, mismatch, compared, failures = 0.0, 0, 0, 0
     for theta, value in zip(points, values, strict=True):
-        reference = solve_qp(problem, theta, oracle)
+        try:
+            reference = solve_qp(problem, theta, oracle)
+        except RuntimeError:  # the oracle could not decide this point: counted, not guessed
+            failures += 1
+            continue
         feasible = not np.any(np.isnan(value))
         if reference is not None and feasible:
             worst = max(worst, relative_error(value, reference[selected]))
@@ -233,7 +237,7 @@ def check_against_piqp(problem: Any, points: np.ndarray, values: np.ndarray,
         elif (reference is not None) != feasible:
             if abs(feasibility_margin(problem, theta)) > BOUNDARY_MARGIN:
                 mismatch += 1
-    return {"max_err": worst, "mismatch": mismatch, "compared": compared}
+    return {"max_err": worst, "mismatch": mismatch, "compared": compared, "oracle_failures": failures}
 
 
 # -- tables --------------------------------------------------------------------------------------

@@ -46,7 +46,8 @@ QUICK_PROBLEMS = (39, 20, 3)
 QUICK_LIMIT = 30.0
 QUICK_POINTS = 30
 COLUMNS = ("problem", "nz", "m", "ntheta", "regions", "laws", "depth", "seconds", "max_err", "mismatch",
-           "pp_regions", "pp_seconds", "pp_max_err", "pp_mismatch", "same_regions")
+           "pp_regions", "pp_seconds", "pp_max_err", "pp_mismatch", "same_regions", "oracle_failures",
+           "notes")
 
 
 def _warmup(name: str, problem: dict, limit: float) -> tuple[str, dict, float]:
@@ -57,7 +58,9 @@ def _warmup(name: str, problem: dict, limit: float) -> tuple[str, dict, float]:
     return name, kwargs, max(120.0, 2 * limit)
 
 
-def run(problems: list, limit: float, n_points: int, which: tuple[str, ...], seed: int = 0) -> list[dict]:
+def run(problems: list, limit: float, n_points: int, which: tuple[str, ...], seed: int = 0,
+        partial: pathlib.Path | None = None) -> list[dict]:
+    """Both solvers on each problem; the rows so far are rewritten to ``partial`` after each one."""
     rng = np.random.default_rng(seed)
     rows = []
     smallest = problem_to_dict(min(problems, key=lambda p: p.problem.nz * p.problem.m).problem)
@@ -77,6 +80,7 @@ def run(problems: list, limit: float, n_points: int, which: tuple[str, ...], see
                     row.update(pp_regions=res["regions"], pp_seconds=res["seconds"])
                     chk = check_against_piqp(p, points, res["values"])
                     row.update(pp_max_err=chk["max_err"], pp_mismatch=chk["mismatch"])
+                    row["oracle_failures"] = row.get("oracle_failures", 0) + chk["oracle_failures"]
             if "ours" in workers:
                 res = workers["ours"].run("ours", 1.5 * limit + 30.0, problem=data, points=points,
                                           time_limit=limit, centres=100)
@@ -89,9 +93,16 @@ def run(problems: list, limit: float, n_points: int, which: tuple[str, ...], see
                     cchk = check_against_piqp(p, res["centre_points"], res["centre_values"])
                     row.update(max_err=max(chk["max_err"], cchk["max_err"]),
                                mismatch=chk["mismatch"] + cchk["mismatch"])
+                    row["oracle_failures"] = (row.get("oracle_failures", 0) + chk["oracle_failures"]
+                                              + cchk["oracle_failures"])
             if row.get("regions") is not None and row.get("pp_regions") is not None:
                 row["same_regions"] = "yes" if row["regions"] == row["pp_regions"] else "NO"
+            notes = [f"{who}: {row[key].split(':')[0]}"
+                     for who, key in (("ours", "error"), ("ppopt", "pp_error")) if key in row]
+            row["notes"] = "; ".join(notes)
             rows.append(row)
+            if partial is not None:
+                partial.write_text(json.dumps(rows, indent=1, default=str))
             status = " ".join(f"{k}={row[k]}" for k in ("error", "pp_error") if k in row)
             print(f"  {item.name}: ours {row.get('seconds', '-')} s, ppopt {row.get('pp_seconds', '-')} s, "
                   f"wall {time.perf_counter() - wall:.1f} s {status}", file=sys.stderr, flush=True)
@@ -153,11 +164,12 @@ def main(quick: bool = False, *, problems: list[int] | None = None, limit: float
     selected = everything if chosen is None else [everything[i - 1] for i in chosen]
     out_dir = out_dir if out_dir is not None else (OUT_DIR / "quick" if quick else OUT_DIR)
     start = time.perf_counter()
-    rows = run(selected, limit, n_points, which)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    name = "mpqp1" if only is None else f"mpqp1_{only}"
+    rows = run(selected, limit, n_points, which, partial=out_dir / f"{name}.partial.json")
     summary = summarise(rows, limit, which)
     summary["wall_s"] = time.perf_counter() - start
     notes = [f"{k}: {v}" for k, v in summary.items()]
-    name = "mpqp1" if only is None else f"mpqp1_{only}"
     write_table(name, COLUMNS, rows, notes, out_dir)
     payload = {"summary": summary, "rows": rows}
     (out_dir / f"{name}.json").write_text(json.dumps(payload, indent=1, default=str))

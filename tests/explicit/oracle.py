@@ -24,6 +24,8 @@ import scipy.optimize
 
 #: piqp's absolute and relative stopping tolerances.
 PIQP_EPS = 1e-11
+#: Looser (eps, max_iter) tried in turn when piqp does not reach PIQP_EPS.
+RETRIES = ((1e-9, 5000), (1e-7, 20000))
 #: Slack (relative to the row scale) under which a row counts as active when polishing and certifying.
 ACTIVE_SLACK = 1e-7
 
@@ -67,26 +69,35 @@ class PiqpOracle:
         self.eps = eps
         self.max_iter = max_iter
 
-    def _solver(self) -> piqp.DenseSolver:
+    @staticmethod
+    def _solver(eps: float, max_iter: int) -> piqp.DenseSolver:
         solver = piqp.DenseSolver()
-        solver.settings.eps_abs = self.eps
-        solver.settings.eps_rel = self.eps
-        solver.settings.max_iter = self.max_iter
+        solver.settings.eps_abs = eps
+        solver.settings.eps_rel = eps
+        solver.settings.max_iter = max_iter
         solver.settings.verbose = False
         return solver
 
     def solve(self, qp: QPData) -> tuple[str, np.ndarray | None, np.ndarray | None]:
-        """piqp on one QP: (status name, z, multipliers of G z ≤ h) with z = None unless solved."""
-        solver = self._solver()
+        """piqp on one QP: (status name, z, multipliers of G z ≤ h) with z = None unless solved.
+
+        When piqp stops short of the tight tolerance (iteration limit, numerics), it is run again
+        with looser ones (``RETRIES``); the KKT polish of :func:`solve_qp` restores the accuracy.
+        """
         G = np.asfortranarray(qp.G) if qp.G.shape[0] else None
         h = qp.h if qp.G.shape[0] else None
-        solver.setup(np.asfortranarray(qp.H), qp.q, None, None, G, None, h)
-        status = solver.solve()
-        name = status.name
-        if status != piqp.Status.PIQP_SOLVED:
-            return name, None, None
-        lam = np.array(solver.result.z_u, dtype=float) if qp.G.shape[0] else np.zeros(0)
-        return name, np.array(solver.result.x, dtype=float), lam
+        name = "PIQP_UNSOLVED"
+        for eps, max_iter in ((self.eps, self.max_iter), *RETRIES):
+            solver = self._solver(eps, max_iter)
+            solver.setup(np.asfortranarray(qp.H), qp.q, None, None, G, None, h)
+            status = solver.solve()
+            name = status.name
+            if status == piqp.Status.PIQP_SOLVED:
+                lam = np.array(solver.result.z_u, dtype=float) if qp.G.shape[0] else np.zeros(0)
+                return name, np.array(solver.result.x, dtype=float), lam
+            if status == piqp.Status.PIQP_PRIMAL_INFEASIBLE:
+                break
+        return name, None, None
 
 
 _DEFAULT = PiqpOracle()
@@ -149,8 +160,9 @@ def _polish(problem, theta: np.ndarray, qp: QPData, z: np.ndarray, lam: np.ndarr
 def solve_qp(problem, theta: np.ndarray, oracle: PiqpOracle | None = None) -> np.ndarray | None:
     """z*(θ) by piqp at tight tolerances, or None when θ is outside the parameter set or the QP is infeasible.
 
-    Any piqp status other than solved or primal infeasible raises, so a numerical failure of the
-    oracle is never mistaken for infeasibility.
+    When piqp neither solves nor proves infeasibility (it can run into its iteration limit on an
+    infeasible QP), the HiGHS feasibility LP decides: a negative margin means infeasible; otherwise
+    this raises, so a numerical failure of the oracle is never mistaken for infeasibility.
     """
     theta = np.asarray(theta, dtype=float).reshape(-1)
     if not in_parameter_set(problem, theta):
@@ -160,7 +172,11 @@ def solve_qp(problem, theta: np.ndarray, oracle: PiqpOracle | None = None) -> np
     if status == "PIQP_PRIMAL_INFEASIBLE":
         return None
     if z is None:
-        raise RuntimeError(f"piqp did not solve the QP at θ={theta.tolist()}: {status}")
+        margin = feasibility_margin(problem, theta)
+        if margin < 0:
+            return None
+        raise RuntimeError(f"piqp did not solve the feasible QP at θ={theta.tolist()} "
+                           f"(LP margin {margin:.3g}): {status}")
     return _polish(problem, theta, qp, z, lam)
 
 
