@@ -131,6 +131,7 @@ def _write_atomically(path: pathlib.Path, text: str) -> None:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
     with os.fdopen(fd, "w") as handle:
         handle.write(text)
+    os.chmod(tmp, 0o644)  # mkstemp makes it private; the cache is for every user of the checkout
     os.replace(tmp, path)  # two processes compiling the same law leave one whole file, never a torn one
 
 

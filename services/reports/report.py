@@ -3,24 +3,12 @@
 from __future__ import annotations
 
 import json
-import math
 import pathlib
 from collections.abc import Sequence
 
 from .plots import plot_runs
 from .runlog import read_run
-from .summary import RunMetrics, metrics_table, run_metrics, torque_orders_table
-
-
-def _json_safe(value: object) -> object:
-    """inf/NaN as strings: strict JSON has neither (an unsettled run has settling = inf)."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return str(value)
-    if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_json_safe(v) for v in value]
-    return value
+from .summary import RunMetrics, json_safe, metrics_table, run_metrics, torque_orders_table
 
 
 def _labels(paths: Sequence[pathlib.Path], metrics: list[RunMetrics]) -> list[str]:
@@ -55,7 +43,7 @@ def build_report(paths: Sequence[str | pathlib.Path], out: pathlib.Path, plots: 
         + ["## Plots", "\n".join(f"![{p.stem}]({p.name})" for p in files)]
     ) + "\n"
     (out / "report.md").write_text(text)
-    data = {"runs": [_json_safe(m.to_dict()) | {"file": str(p)} for m, p in zip(runs, paths, strict=True)],
+    data = {"runs": [json_safe(m.to_dict()) | {"file": str(p)} for m, p in zip(runs, paths, strict=True)],
             "plots": [str(p) for p in files]}
     (out / "metrics.json").write_text(json.dumps(data, indent=2))
     return {"metrics": runs, "plots": files, "markdown": text, "out": out}

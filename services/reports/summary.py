@@ -28,11 +28,20 @@ from services.control.simulation import SimulationResult
 
 #: Orders of the electrical frequency whose torque amplitude is reported (the PDOB's, paper A App. A).
 TORQUE_ORDERS = PAPER_A.harmonics
+#: A command within this of ±i_q_max (A) counts as at the current limit (the clamp makes it exact).
+CLAMP_TOL = 1e-9
 
 
 @dataclass(frozen=True)
 class RunMetrics:
-    """Report figures of one run; rpm, %, s, Nm as in paper A's tables (None where not applicable)."""
+    """Report figures of one run; rpm, %, s, Nm as in paper A's tables (None where not applicable).
+
+    Besides the paper's metrics: speed_mean (rpm, measured, steady window), i_q_mean and i_q_ref_mean
+    (A, steady window), clamped (% of the steady periods with i_q_ref at ±i_q_max), step_clamped_s (s
+    with i_q_ref at ±i_q_max before the load: the acceleration at full current), and the same
+    while the load is on (load_clamped, load_i_q_mean, load_speed_min): they show when the drive, not
+    the controller, sets the numbers (current or voltage limit).
+    """
 
     label: str
     controller: str
@@ -47,10 +56,18 @@ class RunMetrics:
     overshoot: float
     overshoot_true: float
     settling: float
+    speed_mean: float
+    i_q_mean: float
+    i_q_ref_mean: float
+    clamped: float
+    step_clamped_s: float
     load_nm: float = 0.0
     load_dip: float | None = None
     load_dip_true: float | None = None
     load_recovery: float | None = None
+    load_clamped: float | None = None
+    load_i_q_mean: float | None = None
+    load_speed_min: float | None = None
     torque_orders: dict[str, dict[str, float | bool]] = field(default_factory=dict)
     oracle: dict | None = None
 
@@ -94,6 +111,7 @@ def run_metrics(result: SimulationResult, label: str = "", oracle: dict | None =
     meas = metrics.steady_window(result.t, start, end)
     true = metrics.steady_window(result.truth_t, start, end)
     f_e = PAPER_A.p * omega_ref / (2.0 * math.pi)
+    at_limit = np.abs(result.i_q_ref) >= PAPER_A.i_q_max - CLAMP_TOL
     # the step response is judged on the record before the load, so the load dip is not "unsettled"
     before = result.t < end
     before_true = result.truth_t < end
@@ -101,8 +119,12 @@ def run_metrics(result: SimulationResult, label: str = "", oracle: dict | None =
     if load_nm and load_from is not None:
         response = metrics.load_step_response(result.t, result.omega_m, load_from, load_to)
         response_true = metrics.load_step_response(result.truth_t, result.truth_omega_m, load_from, load_to)
+        on = metrics.steady_window(result.t, load_from, load_to)
         load = {"load_dip": response.dip, "load_dip_true": response_true.dip,
-                "load_recovery": response.recovery_time}
+                "load_recovery": response.recovery_time,
+                "load_clamped": float(np.mean(at_limit[on])) * 100.0,
+                "load_i_q_mean": float(np.mean(result.i_q[on])),
+                "load_speed_min": float(np.min(result.omega_m[on])) * RPM_PER_RAD_S}
     controller = result.config.get("controller_name") or result.config.get("controller", "")
     return RunMetrics(
         label=label or f"{controller} {speed_rpm:g} rpm",
@@ -119,11 +141,27 @@ def run_metrics(result: SimulationResult, label: str = "", oracle: dict | None =
         overshoot_true=metrics.overshoot(
             result.truth_t[before_true], result.truth_omega_m[before_true], omega_ref),
         settling=metrics.settling_time(result.t[before], result.omega_m[before], omega_ref),
+        speed_mean=float(np.mean(result.omega_m[meas])) * RPM_PER_RAD_S,
+        i_q_mean=float(np.mean(result.i_q[meas])),
+        i_q_ref_mean=float(np.mean(result.i_q_ref[meas])),
+        clamped=float(np.mean(at_limit[meas])) * 100.0,
+        step_clamped_s=float(np.sum(at_limit[before])) * PAPER_A.T_s,
         load_nm=load_nm,
         torque_orders=torque_orders(result, true, f_e),
         oracle=oracle if oracle is not None else result.config.get("oracle"),
         **load,
     )
+
+
+def json_safe(value: object) -> object:
+    """inf/NaN as strings: strict JSON has neither (an unsettled run has settling = inf)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [json_safe(v) for v in value]
+    return value
 
 
 # -- tables ----------------------------------------------------------------------------------------
@@ -156,7 +194,8 @@ RUN_COLUMNS = (
     ("TRF %", "TRF", 3), ("THD %", "THD", 3), ("overshoot rpm (meas.)", "overshoot", 3),
     ("overshoot rpm (true)", "overshoot_true", 2), ("settling s", "settling", 3),
     ("load dip rpm", "load_dip", 3), ("load dip rpm (true)", "load_dip_true", 3),
-    ("recovery s", "load_recovery", 3),
+    ("recovery s", "load_recovery", 3), ("steady speed rpm", "speed_mean", 5),
+    ("i_q_ref at limit %", "clamped", 3),
 )
 
 
