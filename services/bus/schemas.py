@@ -1,8 +1,8 @@
 """JSON Schemas of the bus messages, exported from the models into schemas/bus/.
 
 The same text goes into the schema records of MCAP files, so Foxglove and any JSON-Schema tool
-see exactly what the models define. Regenerate with ``python -m services.bus.schemas``;
-``--check`` exits non-zero when the committed files are stale.
+see exactly what the models define. Regenerate with ``python -m services.bus``; ``--check``
+exits non-zero when the committed files are stale.
 """
 
 from __future__ import annotations
@@ -63,7 +63,7 @@ def stale_schemas(folder: pathlib.Path = DEFAULT_FOLDER) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m services.bus.schemas", description=__doc__)
+    parser = argparse.ArgumentParser(prog="python -m services.bus", description=__doc__)
     parser.add_argument("--check", action="store_true", help="only report stale files, exit 1 if any")
     parser.add_argument("--out", type=pathlib.Path, default=DEFAULT_FOLDER, help="schema folder")
     args = parser.parse_args(argv)
@@ -75,7 +75,3 @@ def main(argv: list[str] | None = None) -> int:
     for path in write_schemas(args.out):
         print(path)
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -14,9 +14,9 @@ def test_committed_schemas_match_the_models(tmp_path):
     assert sorted(p.name for p in written) == sorted(f"{c.value}.json" for c in Channel)
     for path in written:
         committed = DEFAULT_FOLDER / path.name
-        assert committed.is_file(), f"{committed} missing: run python -m services.bus.schemas"
+        assert committed.is_file(), f"{committed} missing: run python -m services.bus"
         assert committed.read_text() == path.read_text(), (
-            f"{committed} is stale: run python -m services.bus.schemas"
+            f"{committed} is stale: run python -m services.bus"
         )
     assert stale_schemas() == []
 
