@@ -305,7 +305,7 @@ def _good(**override):
     (dict(H=np.eye(3)), "f"),
     (dict(f=np.zeros(3)), "f"),
     (dict(F=np.ones((2, 2))), "F"),
-    (dict(A=np.eye(3)), ""),
+    (dict(A=np.eye(3)), "A must have shape"),
     (dict(b=np.ones(3)), "b"),
     (dict(B=np.zeros((3, 1))), "B"),
     (dict(B=np.zeros((2, 2))), "B"),
