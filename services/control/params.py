@@ -12,9 +12,14 @@ from dataclasses import dataclass
 
 # τ_rated = 30 W / (3000 rpm in rad/s) ≈ 0.0955 Nm, the reference of the torque ripple factor (43);
 # named once, with the drive it belongs to.
-from services.plants import TAU_RATED
+from services.plants import TAU_RATED, PMSMParams
 
 __all__ = ["PAPER_A", "RPM_PER_RAD_S", "TAU_RATED", "PaperAParameters"]
+
+# The machine values are the drive's own (services.plants.PMSMParams), so the controllers' model and
+# the emulated drive cannot drift apart. Its F is 6e-5 Nm·s/rad, not Table 2's 6e-4: PMSMParams
+# shows that with 6e-4 the drive could not reach 3000 rpm nor hold 0.1 Nm at 2000 rpm.
+_MACHINE = PMSMParams()
 #: rpm per rad/s, for the report-facing metrics only (inside, speed is rad/s).
 RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
 
@@ -22,6 +27,8 @@ RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
 @dataclass(frozen=True)
 class PaperAParameters:
     """The PMSM drive (Table 2), the loop timing (Section V) and the EMPSC/PDOB gains (Table 3).
+
+    Machine entries default to services.plants.PMSMParams (Table 2, with F corrected there).
 
     Attributes
     ----------
@@ -40,16 +47,16 @@ class PaperAParameters:
     """
 
     P_rated: float = 30.0
-    V_dc: float = 24.0
+    V_dc: float = _MACHINE.u_DC
     n_rated_rpm: float = 3000.0
-    i_q_max: float = 6.5
-    p: int = 5
-    K_t: float = 0.0613
-    R_s: float = 1.4
-    L_d: float = 1.12e-3
-    L_q: float = 1.12e-3
-    J: float = 3.386e-4
-    F: float = 6e-4
+    i_q_max: float = _MACHINE.i_max
+    p: int = _MACHINE.p
+    K_t: float = _MACHINE.K_t
+    R_s: float = _MACHINE.R_s
+    L_d: float = _MACHINE.L_d
+    L_q: float = _MACHINE.L_q
+    J: float = _MACHINE.J
+    F: float = _MACHINE.F
     T_s: float = 0.5e-3
     T_s_current: float = 50e-6
     K_rho: float = 25.0

@@ -7,13 +7,14 @@
 
 # _params comes first: _drive imports services.control, whose params module imports TAU_RATED from this
 # package while it is still initialising.
-from ._params import TAU_RATED, DriveConfig, PMSMParams, RippleConfig  # noqa: I001
+from ._params import TABLE_2_F, TAU_RATED, DriveConfig, PMSMParams, RippleConfig  # noqa: I001
 from ._current_loop import CurrentLoop, svpwm_limit
 from ._drive import LoadProfile, PMSMDrive, TruthBatch
 from ._machine import PMSMModel
 from ._sensors import FOAW, CurrentSensors, Encoder
 
 __all__ = [
+    "TABLE_2_F",
     "TAU_RATED",
     "CurrentLoop",
     "CurrentSensors",

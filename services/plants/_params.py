@@ -42,6 +42,10 @@ FOAW_NOISE_BOUND_COUNTS = 1.0
 CURRENT_NOISE_STD = 2e-3
 
 
+#: Viscous friction as printed in paper A Table 2 (Nm·s/rad); see PMSMParams for why it is not the default.
+TABLE_2_F = 6e-4
+
+
 @dataclass(frozen=True)
 class PMSMParams:
     """The surface-mounted PMSM and its inverter supply, paper A Table 2.
@@ -56,10 +60,14 @@ class PMSMParams:
     u_DC: DC-bus voltage (V).
     i_max: current limit (A).
 
-    With these values, i_d = 0 and the SV-PWM linear range, the drive cannot hold paper A's 3000 rpm:
-    friction F ω needs i_q = 3.1 A there, and R_s i_q + ω_e ψ_f with ω_e L_q i_q ask for 18.0 V against
-    u_DC/√3 = 13.9 V. The steady speed tops out at 2354 rpm unloaded and 1919 rpm with 0.1 Nm of load
-    (tests/plants/test_current_loop.py checks the limit).
+    F departs from Table 2, which prints 6e-4 Nm·s/rad (``TABLE_2_F``). With that value, i_d = 0 and
+    the SV-PWM linear range, the drive cannot hold the paper's own 3000 rpm: friction F ω needs
+    i_q = 3.1 A there (0.19 Nm, twice the rated torque, a friction loss of 59 W in a 30 W motor), and
+    R_s i_q + ω_e ψ_f with ω_e L_q i_q ask for 18.0 V against u_DC/√3 = 13.9 V. The steady speed then
+    tops out at 2354 rpm unloaded and 1919 rpm with 0.1 Nm, so neither the 3000 rpm column of Table 5
+    nor the 0.1 Nm load test at 2000 rpm could have been run. One decade less, 6e-5, is consistent with
+    every experiment of the paper (tests/plants/test_current_loop.py checks both values). The same F
+    holds for every controller.
     """
 
     p: int = 5
@@ -68,7 +76,7 @@ class PMSMParams:
     L_d: float = 1.12e-3
     L_q: float = 1.12e-3
     J: float = 3.386e-4
-    F: float = 6e-4
+    F: float = 6e-5
     u_DC: float = 24.0
     i_max: float = 6.5
 

@@ -7,7 +7,15 @@ import math
 import numpy as np
 import pytest
 
-from services.plants import CurrentLoop, DriveConfig, PMSMDrive, PMSMParams, RippleConfig, svpwm_limit
+from services.plants import (
+    TABLE_2_F,
+    CurrentLoop,
+    DriveConfig,
+    PMSMDrive,
+    PMSMParams,
+    RippleConfig,
+    svpwm_limit,
+)
 
 LOCKED = PMSMParams(J=1e3)
 QUIET = DriveConfig(current_noise_std=0.0)
@@ -80,13 +88,20 @@ def _steady_voltage(params: PMSMParams, omega_m: float, T_L: float) -> float:
     return math.hypot(params.R_s * i_q + w_e * params.psi_f, w_e * params.L_q * i_q)
 
 
-def test_table_2_drive_is_voltage_limited_below_3000_rpm() -> None:
-    p = PMSMParams()
+def test_table_2_friction_makes_the_drive_voltage_limited_below_3000_rpm() -> None:
+    p = PMSMParams(F=TABLE_2_F)
     rpm = 2.0 * math.pi / 60.0
     assert _steady_voltage(p, 2354.0 * rpm, 0.0) == pytest.approx(U_MAX, rel=1e-3)
     assert _steady_voltage(p, 1919.0 * rpm, 0.1) == pytest.approx(U_MAX, rel=1e-3)
     # and the drive itself stalls there: a 3000 rpm request under full current ends near 2354 rpm
-    drive = PMSMDrive(ripple=RippleConfig.none(), config=QUIET)
+    drive = PMSMDrive(params=p, ripple=RippleConfig.none(), config=QUIET)
     for _ in range(1600):
         _, truth = drive.step(p.i_max)
     assert 2200.0 * rpm < truth.omega_m[-1] < 2354.0 * rpm
+
+
+def test_corrected_friction_reaches_every_operating_point_of_paper_a() -> None:
+    p = PMSMParams()
+    rpm = 2.0 * math.pi / 60.0
+    assert _steady_voltage(p, 3000.0 * rpm, 0.0) < U_MAX
+    assert _steady_voltage(p, 2000.0 * rpm, 0.1) < U_MAX

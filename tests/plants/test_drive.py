@@ -15,12 +15,17 @@ from services.plants import DriveConfig, LoadProfile, PMSMDrive, RippleConfig
 SPEED_RPM = 1200.0
 P = 5
 F_E = SPEED_RPM / 60.0 * P  # electrical frequency (Hz)
+LOAD_NM = 0.08
 
 
 def _steady_torque_spectrum(ripple: RippleConfig) -> dict[int, float]:
-    """Amplitude of τ_m at electrical orders 1…13 over the last 0.1 s of a 0.35 s run to 1200 rpm."""
+    """Amplitude of τ_m at electrical orders 1…13 over the last 0.1 s of a 0.35 s run to 1200 rpm.
+
+    A load holds i_q near 1.3 A, so that the current-proportional causes (sensor gain) stand out of
+    the encoder's quantisation ripple.
+    """
     drive = PMSMDrive(ripple=ripple, config=DriveConfig(current_noise_std=0.0))
-    result = run_scenario(PISpeedController(), drive, SPEED_RPM, 0.35)
+    result = run_scenario(PISpeedController(), drive, SPEED_RPM, 0.35, load_nm=LOAD_NM, load_from=0.0)
     dt = drive.config.T_c
     n = int(round(0.1 * F_E)) * int(round(1.0 / (F_E * dt)))  # whole electrical periods: 10 samples each
     tau = result.truth_tau_m[-n:]

@@ -65,7 +65,7 @@ def _rk4_error(model: PMSMModel, reference: np.ndarray, n_sub: int) -> np.ndarra
 
 def test_reference_is_a_real_operating_point(reference: np.ndarray) -> None:
     # the test only means something if currents flow and the rotor turns fast
-    assert np.ptp(reference[:, 1]) > 1.0
+    assert np.ptp(reference[:, 1]) > 0.5
     assert reference[-1, 2] > 0.9 * OMEGA_0
 
 
