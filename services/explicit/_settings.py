@@ -61,3 +61,6 @@ TREE_PLANE_TOL = 1e-9
 #: Slack of the feasible-set test in C exported in single precision (scaled units): float rounding of θ
 #: and of the row data is ~1e-7 relative, so MEMBERSHIP_TOL would reject points on the boundary.
 C_FLOAT_MEMBERSHIP_TOL = 1e-5
+#: Distance (scaled units) within which a vertex of a leaf's pieces makes a row of F relevant to the
+#: leaf; generous on purpose, since testing a row too many is harmless and one too few is not.
+TREE_FEASIBLE_ROW_TOL = 1e-6

@@ -72,7 +72,9 @@ def export_c(
         The applied laws u = K_j θ + k_j, shape (n_laws, n_out, nθ) and (n_laws, n_out).
     A_F, b_F:
         The feasible set {θ : A_F θ ≤ b_F} with rows of unit norm in the scaled parameter, so that the
-        slack MEMBERSHIP_TOL (C_FLOAT_MEMBERSHIP_TOL in single precision) applies to every row.
+        slack MEMBERSHIP_TOL (C_FLOAT_MEMBERSHIP_TOL in single precision) applies to every row. When
+        the tree tests F itself (``tree.outside``), only the single-coordinate rows are used here, and
+        the tree's rows keep the slack they were built with, in float too.
     float_type:
         "double" or "float": the type ``<name>_float`` of θ, of u and of every table.
 
@@ -93,6 +95,9 @@ def export_c(
 
     tol = C_FLOAT_MEMBERSHIP_TOL if float_type == "float" else MEMBERSHIP_TOL
     lower_bound, upper_bound, rows_A, rows_bound = split_bounds(A_F, b_F + tol)
+    if tree.outside is not None:
+        # The tree tests F's general rows itself, below its leaves (build_tree(feasible_set=…)).
+        rows_A, rows_bound = rows_A[:0], rows_bound[:0]
     upper = name.upper()
     real = f"{name}_float"
     table_bytes = np.dtype(np.float32 if float_type == "float" else np.float64).itemsize * (
@@ -194,6 +199,10 @@ int {name}_evaluate(const {real} *theta, {real} *out);
         if tree.n_nodes
         else ""
     )
+    outside = (
+        f"    if (node == {-(tree.outside + 1)}) {{\n        return 1;\n    }}\n"
+        if tree.outside is not None else ""
+    )
     locals_ = "".join(f"    const {real} t{j} = theta[{j}];\n" for j in range(ntheta))
     counters = ", ".join(["i"] + (["d"] if tree.n_nodes else []))
     parts.append(
@@ -203,7 +212,7 @@ int {name}_evaluate(const {real} *theta, {real} *out)
 {locals_}    int {counters};
     int node = {tree.root};
 
-{bounds}{general}{descent}    node = -node - 1;
+{bounds}{general}{descent}{outside}    node = -node - 1;
     for (i = 0; i < {upper}_N_OUT; ++i) {{
         out[i] = bias[node][i] + {dot('gain[node][i]')};
     }}

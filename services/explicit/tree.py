@@ -21,6 +21,7 @@ from ._settings import (
     RADIUS_TOL,
     TREE_CLIP_LP_DEPTH,
     TREE_EDGE_RANK_TOL,
+    TREE_FEASIBLE_ROW_TOL,
     TREE_PLANE_TOL,
     TREE_VERTEX_TOL,
 )
@@ -52,6 +53,9 @@ class SearchTree:
         The first node to visit, 0, or a leaf code when the whole partition has one law.
     depth:
         Hyperplanes tested on the longest path from the root to a leaf.
+    outside:
+        None, or the law index (n_laws) of the leaves that mean "θ outside F" when the tree was built
+        with ``feasible_set`` and tests the rows of F on more than one coordinate itself.
     """
 
     normal: np.ndarray
@@ -60,6 +64,7 @@ class SearchTree:
     right: np.ndarray
     root: int
     depth: int
+    outside: int | None = None
     _nodes: tuple = field(init=False, repr=False)
     _locate: Callable[[Sequence[float]], int] = field(init=False, repr=False)
 
@@ -70,6 +75,7 @@ class SearchTree:
         self.right = np.ascontiguousarray(self.right, dtype=np.int64).reshape(-1)
         self.root = int(self.root)
         self.depth = int(self.depth)
+        self.outside = None if self.outside is None else int(self.outside)
         n = self.normal.shape[0]
         if not (self.offset.shape == self.left.shape == self.right.shape == (n,)):
             raise ValueError("normal, offset, left and right must describe the same number of nodes")
@@ -106,7 +112,8 @@ class SearchTree:
         return int(self.normal.nbytes + self.offset.nbytes + self.left.nbytes + self.right.nbytes)
 
     def locate(self, theta: Sequence[float] | np.ndarray) -> int:
-        """Index of the law whose leaf contains θ (θ is assumed to lie in the partition)."""
+        """Index of the law whose leaf contains θ; ``outside`` for θ outside F when the tree tests F,
+        and otherwise the law of whichever cell θ falls in (θ is assumed to lie in the partition)."""
         if isinstance(theta, np.ndarray):
             theta = theta.tolist()
         return self._locate(theta)
@@ -139,6 +146,7 @@ class SearchTree:
             "offset": self.offset.tolist(),
             "left": self.left.tolist(),
             "right": self.right.tolist(),
+            "outside": self.outside,
         }
 
     @classmethod
@@ -151,6 +159,7 @@ class SearchTree:
             right=np.array(data["right"], dtype=np.int64),
             root=int(data["root"]),
             depth=int(data["depth"]),
+            outside=data.get("outside"),
         )
 
 
@@ -408,6 +417,7 @@ def build_tree(
     n_laws: int,
     *,
     centres: Sequence[np.ndarray] | None = None,
+    feasible_set: tuple[np.ndarray, np.ndarray] | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> SearchTree:
     """Search tree locating the law of θ over a partition into bounded regions {θ : A_r θ ≤ b_r}.
@@ -424,6 +434,13 @@ def build_tree(
     centres:
         Optionally a point strictly inside each region (the solver's Chebyshev centres); it saves one
         LP per region. A point that is not strictly inside is ignored.
+    feasible_set:
+        Optionally (A_F, bound_F), the feasible set with its slack already added to b_F. Its rows on
+        more than one coordinate are then tested in the tree, below each leaf only those relevant to
+        the leaf's cell (the rows a vertex of one of its pieces lies on: every facet of cell ∩ F that
+        is a row of F is covered by facets of the pieces), each as a node whose right child is the
+        leaf of law ``n_laws``, "outside". This replaces a test of all of F's rows by a few tests per
+        point. Single-coordinate rows (the box) are left to the evaluators, where they are cheap.
     progress:
         Called as ``progress(nodes_done, nodes_open)`` after every node (internal or leaf).
 
@@ -485,6 +502,31 @@ def build_tree(
     node_normal: list[np.ndarray] = []
     node_offset: list[float] = []
     children: list[list[int]] = []
+    if feasible_set is not None:
+        F_A = np.atleast_2d(np.asarray(feasible_set[0], dtype=float))
+        F_bound = np.asarray(feasible_set[1], dtype=float).reshape(-1)
+        _, _, rows_A, rows_bound = split_bounds(F_A, F_bound)
+        row_norms = np.linalg.norm(rows_A, axis=1)
+        rows_A, rows_bound = rows_A / row_norms[:, None], rows_bound / row_norms
+        # The same rows in the scaled coordinates of the pieces, to find those a piece vertex lies on.
+        scaled_A, scaled_bound, _ = normalise(rows_A * half, rows_bound - rows_A @ centre)
+
+    def leaf(pieces_here: list[_Piece], law: int, slot: list[int], side: int) -> int:
+        """Attach the leaf of ``law`` (behind the chain of F's relevant rows); returns the chain length."""
+        if feasible_set is None or rows_bound.size == 0:
+            slot[side] = _leaf(law)
+            return 0
+        points = np.vstack([p.vertices for p in pieces_here])
+        distance = np.abs(points @ scaled_A.T - scaled_bound).min(axis=0)
+        relevant = np.flatnonzero(distance <= TREE_FEASIBLE_ROW_TOL)
+        for row in relevant.tolist():
+            slot[side] = len(node_normal)
+            node_normal.append(rows_A[row])
+            node_offset.append(float(rows_bound[row]))
+            slot, side = [0, _leaf(n_laws)], 0
+            children.append(slot)
+        slot[side] = _leaf(law)
+        return int(relevant.size)
     root = [0]
     depth = 0
     done = 0
@@ -497,8 +539,7 @@ def build_tree(
         node_pieces.sort(key=lambda p: p.law)
         laws = {p.law for p in node_pieces}
         if len(laws) == 1:
-            slot[side] = _leaf(laws.pop())
-            depth = max(depth, level)
+            depth = max(depth, level + leaf(node_pieces, laws.pop(), slot, side))
         else:
             candidates = np.setdiff1d(np.unique(np.concatenate([p.planes for p in node_pieces])),
                                       np.fromiter(used, dtype=np.int64))
@@ -537,6 +578,7 @@ def build_tree(
         right=pairs[:, 1],
         root=root[0],
         depth=depth,
+        outside=None if feasible_set is None else n_laws,
     )
 
 
@@ -561,7 +603,9 @@ def law_arrays(
         raise ValueError("laws_K must be (n_laws, n_out, nθ) and laws_k (n_laws, n_out)")
     if A_F.shape != (b_F.size, tree.ntheta) or b_F.size == 0:
         raise ValueError("A_F must be (m, nθ) with m ≥ 1 rows and b_F of length m")
-    if np.concatenate([tree.left, tree.right, [tree.root]]).min() < -K.shape[0]:
+    if tree.outside is not None and tree.outside != K.shape[0]:
+        raise ValueError(f"the tree marks 'outside' as law {tree.outside}, not n_laws = {K.shape[0]}")
+    if np.concatenate([tree.left, tree.right, [tree.root]]).min() < -K.shape[0] - (tree.outside is not None):
         raise ValueError(f"the tree refers to a law beyond the {K.shape[0]} given")
     return K, k, A_F, b_F
 
@@ -612,8 +656,12 @@ def point_evaluator(
         for i in range(ntheta) if np.isfinite(lower[i]) or np.isfinite(upper[i])
     ]
     box = f"    if not ({' and '.join(intervals)}):\n        return None\n" if intervals else ""
-    feasible = tuple(
+    # A tree that tests F's general rows itself needs them no more here.
+    feasible = () if tree.outside is not None else tuple(
         (*row, c) for row, c in zip(general_A.tolist(), general_bound.tolist(), strict=True)
+    )
+    outside = (
+        f"    if node == {_leaf(tree.outside)}:\n        return None\n" if tree.outside is not None else ""
     )
     source = (
         "def f(theta):\n"
@@ -623,6 +671,7 @@ def point_evaluator(
         f"        if not {dot} <= c:\n"
         "            return None\n"
         + _descent(ntheta, tree.root)
+        + outside
         + f"    return [b + {dot} for b, {names} in laws[-node - 1]]\n"
     )
     return _generated(source, {"nodes": tree._nodes, "feasible": feasible, "laws": laws})

@@ -17,6 +17,8 @@ from tests.explicit.test_tree import (
     N_POINTS,
     Partition,
     box_grid,
+    box_points_clear_of_F,
+    feasible_tree,
     interior_points,
     saturated_2d,
     solved_partition,
@@ -225,3 +227,32 @@ def test_export_of_a_solved_mpqp(tmp_path) -> None:
     assert 0 < inside.sum() < len(points)
     np.testing.assert_array_equal(codes == 0, inside)
     np.testing.assert_allclose(values[inside], expected[inside], rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("float_type", ["double", "float"])
+def test_export_of_a_tree_that_tests_the_feasible_set(tmp_path, float_type: str) -> None:
+    partition, law = solved_partition(1)
+    tree = feasible_tree(partition, law)
+    h_path, c_path = export_c(tmp_path, "law", tree, law.laws_K, law.laws_k, law.A_F, law.b_F,
+                              float_type=float_type)
+    assert "A_F" not in c_path.read_text()
+    driver = tmp_path / "driver.c"
+    driver.write_text(DRIVER.replace("NAME_N_", "LAW_N_").replace("NAME", "law"))
+    binary = tmp_path / "driver"
+    subprocess.run([CC, *CFLAGS, "-I", str(tmp_path), str(c_path), str(driver), "-o", str(binary)],
+                   check=True, capture_output=True, text=True, timeout=RUN_TIMEOUT)
+    points, outside = box_points_clear_of_F(partition, law, N_POINTS, seed=27)
+    if float_type == "float":
+        # Away from F's boundary and the tree's planes by more than float rounding (scaled units).
+        half = 0.5 * (partition.hi - partition.lo)
+        slack = np.abs(points @ law.A_F.T - law.b_F).min(axis=1)
+        scale = np.linalg.norm(tree.normal * half, axis=1)
+        clear = (slack > FLOAT_MARGIN) & np.all(
+            np.abs(points @ tree.normal.T - tree.offset) > FLOAT_MARGIN * scale, axis=1)
+        points, outside = points[clear], outside[clear]
+    codes, values = run_law(binary, points)
+    np.testing.assert_array_equal(codes != 0, outside)
+    expected = law.evaluate(points)
+    tol = 1e-12 if float_type == "double" else 1e-4
+    np.testing.assert_allclose(values[~outside], expected[~outside], rtol=tol,
+                               atol=tol * (1 + np.abs(expected[~outside]).max()))

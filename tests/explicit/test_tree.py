@@ -326,3 +326,43 @@ def test_tree_over_a_solved_mpqp(seed: int) -> None:
     values = np.array([evaluate(p) for p in points[:2000].tolist()])
     np.testing.assert_allclose(values, partition.reference(points[:2000], expected[:2000]),
                                rtol=1e-9, atol=1e-9)
+
+
+def feasible_tree(partition: Partition, law) -> SearchTree:
+    """The tree over a solved partition that also tests F's general rows below its leaves."""
+    return build_tree(partition.region_A, partition.region_b, partition.law_of_region, partition.n_laws,
+                      centres=[r.center for r in law.regions],
+                      feasible_set=(law.A_F, law.b_F + MEMBERSHIP_TOL))
+
+
+def box_points_clear_of_F(partition: Partition, law, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Points of the parameter box at least 1e-7 (scaled) from F's boundary, and which lie outside F."""
+    rng = np.random.default_rng(seed)
+    points = rng.uniform(partition.lo, partition.hi, (n, partition.lo.size))
+    slack = (points @ law.A_F.T - law.b_F).max(axis=1)
+    clear = np.abs(slack) > 1e-7
+    return points[clear], slack[clear] > 0
+
+
+@pytest.mark.parametrize("seed", [0, 3])
+def test_tree_that_tests_the_feasible_set(seed: int) -> None:
+    partition, law = solved_partition(seed)
+    tree = feasible_tree(partition, law)
+    assert tree.outside == partition.n_laws
+    points, expected = interior_points(partition, N_POINTS, seed=16)
+    np.testing.assert_array_equal(tree.locate_batch(points), expected)
+    box, outside = box_points_clear_of_F(partition, law, N_POINTS, seed=17)
+    assert 0 < outside.sum() < outside.size
+    found = tree.locate_batch(box)
+    np.testing.assert_array_equal(found == tree.outside, outside)
+    np.testing.assert_array_equal([tree.locate(p) for p in box.tolist()], found)
+    evaluate = point_evaluator(tree, law.laws_K, law.laws_k, law.A_F, law.b_F + MEMBERSHIP_TOL)
+    reference = law.evaluate(box)
+    for p, row, out in zip(box[:2000].tolist(), reference[:2000], outside[:2000], strict=True):
+        value = evaluate(p)
+        assert (value is None) == out
+        if value is not None:
+            np.testing.assert_allclose(value, row, rtol=1e-9, atol=1e-9)
+    copy = SearchTree.from_dict(json.loads(json.dumps(tree.to_dict())))
+    assert copy.outside == tree.outside
+    np.testing.assert_array_equal(copy.locate_batch(box), found)
