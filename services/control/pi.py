@@ -11,6 +11,10 @@ pole, K_i/K_p = F/J, so the open loop is the integrator L(s) = K_p K_t / (J s), 
 
     K_p = ω_c J / K_t,     K_i = ω_c F / K_t.
 
+The cancelled pole stays in the response to a load torque: after a fast transient at ω_c, a load
+error decays like exp(−F t / J), J/F ≈ 5.6 s with the drive's F. That slow recovery is the design's,
+not a fault of the implementation.
+
 Discretised at T_s with a forward-Euler integrator. Anti-windup by conditional integration: while
 the output is clamped to ±i_q_max, the integrator holds whenever the error would push it further into
 the limit, so a long saturated acceleration does not leave a wound-up integral to overshoot with.

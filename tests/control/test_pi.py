@@ -33,13 +33,16 @@ def test_small_step_decays_with_the_designed_closed_loop_pole():
     assert ratios == pytest.approx(np.full(7, 1 - 2 * math.pi * 125.0 * PAPER_A.T_s), abs=5e-3)
 
 
-def test_integral_action_removes_the_error_under_a_constant_load():
+def test_load_error_decays_with_the_cancelled_mechanical_pole():
+    # the cancelled pole −F/J is unobservable from the reference but not from a load: after the fast
+    # transient the speed error under a constant load decays like exp(−F t / J)
     pi = PISpeedController()
     ref = 1000 / RPM_PER_RAD_S
-    omega, command = run(pi, SpeedPlant(load=0.1), omega_ref=ref, n=8000)
-    assert abs(omega[-1] - ref) < 1e-3
-    expected_current = (0.1 + PAPER_A.F * ref) / PAPER_A.K_t
-    assert command[-1] == pytest.approx(expected_current, rel=1e-4)
+    omega, _ = run(pi, SpeedPlant(load=0.1), omega_ref=ref, n=8000)
+    t1, t2 = 1.0, 3.0
+    error = ref - omega
+    ratio = error[int(t2 / PAPER_A.T_s)] / error[int(t1 / PAPER_A.T_s)]
+    assert ratio == pytest.approx(np.exp(-PAPER_A.F / PAPER_A.J * (t2 - t1)), rel=1e-2)
 
 
 def test_saturated_step_is_clamped_and_anti_windup_prevents_overshoot():
