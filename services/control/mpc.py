@@ -158,7 +158,8 @@ class EMPSCController(_MPCSpeedController):
         from services.explicit import solve  # the compiler core is only needed for this constructor
 
         problem = build_empsc_problem(params, N_p)
-        return cls(solve(problem, outputs=APPLIED_OUTPUTS), problem, params, harmonics)
+        # EMPSCController, not cls: a subclass (the online oracle) has its own constructor
+        return EMPSCController(solve(problem, outputs=APPLIED_OUTPUTS), problem, params, harmonics)
 
     def reset(self) -> None:
         """Reset the PDOB."""
