@@ -75,11 +75,12 @@ TARGETS = {"TRF": -39.0, "THD": -28.0, "load_dip": -50.0}
 OVERSHOOT_TOL_RPM = 1.0
 #: Controllers compared with PI in the improvement tables.
 CHALLENGERS = ("empsc", "online-mpc", "mpc-eso")
-#: A run is limited by the drive when i_q_ref sits at ±i_q_max for more than this share of its window
-#: (%), or its steady speed misses the reference by more than the 2 % settling band.
-LIMITED_CLAMPED = 50.0
+#: A run is limited by the drive when its mean i_q_ref lies beyond this share of ±i_q_max, one-sided
+#: (the controller asks for full current, on average, in one direction), or when its steady speed misses
+#: the reference by more than the 2 % settling band. A controller that sits at the limits this share of
+#: the time, in both directions, is in a limit cycle of its own instead.
+LIMITED_SHARE = 0.5
 LIMITED_SPEED_ERROR = SETTLING_BAND
-#: Measured i_q this far (A) below the limit while i_q_ref is at it: the voltage ran out, not the current.
 VOLTAGE_LIMIT_MARGIN = 0.5
 
 
@@ -255,39 +256,60 @@ def harmonics_table(results: dict[tuple[str, str, float], dict], challenger: str
     return markdown_table(header, rows)
 
 
-def _limit_note(what: str, v: float, runs: dict[str, dict], speed_name: str, speed_key: str,
-                clamped_key: str, i_q_key: str) -> str:
-    def span(key: str, digits: int) -> str:
-        values = [r[key] for r in runs.values()]
-        return f"{min(values):.{digits}f}–{max(values):.{digits}f}"
+def _span(runs: dict[str, dict], key: str, digits: int) -> str:
+    values = [r[key] for r in runs.values()]
+    low, high = f"{min(values):.{digits}f}", f"{max(values):.{digits}f}"
+    return low if low == high else f"{low}–{high}"
 
+
+def _limit_note(what: str, v: float, runs: dict[str, dict], keys: tuple[str, ...]) -> str:
+    """One line: the measured speed and currents of the runs the drive limits, and why."""
+    speed_name, speed_key, clamped_key, i_q_key, _ = keys
     i_q_max = max(r[i_q_key] for r in runs.values())
     cause = (f"commanding the full current and getting less means the current loop has run out of voltage "
              f"(SV-PWM linear limit u_DC/√3 = {PAPER_A.V_dc / math.sqrt(3.0):.1f} V)"
              if i_q_max < PAPER_A.i_q_max - VOLTAGE_LIMIT_MARGIN else "the current limit holds the drive")
-    return (f"- {what} ({', '.join(runs)}): {speed_name} {span(speed_key, 0)} rpm against {v:g} rpm, "
-            f"i_q_ref at ±{PAPER_A.i_q_max:g} A for {span(clamped_key, 0)} % of the window, measured i_q "
-            f"{span(i_q_key, 2)} A: {cause}. The drive sets these numbers; no speed controller can "
-            "change them.")
+    return (f"- {what} ({', '.join(runs)}): {speed_name} {_span(runs, speed_key, 0)} rpm against {v:g} rpm, "
+            f"i_q_ref at ±{PAPER_A.i_q_max:g} A for {_span(runs, clamped_key, 0)} % of the window, measured "
+            f"i_q {_span(runs, i_q_key, 2)} A: {cause}. The drive sets these numbers; no speed "
+            "controller can change them.")
+
+
+def _cycle_note(what: str, runs: dict[str, dict], keys: tuple[str, ...], pi_holds: bool) -> str:
+    """One line: runs at the current limits in both directions, i.e. the controller's own limit cycle."""
+    _, _, clamped_key, _, ref_key = keys
+    return (f"- {what} ({', '.join(runs)}): i_q_ref at ±{PAPER_A.i_q_max:g} A for "
+            f"{_span(runs, clamped_key, 0)} % of the window with a mean of {_span(runs, ref_key, 2)} A: "
+            "a limit cycle between the current limits, the controller's doing"
+            + (", not the drive's: PI holds the same speed without it." if pi_holds else "."))
 
 
 def limit_lines(results: dict[tuple[str, str, float], dict]) -> list[str]:
-    """Where the drive, not the controller, sets the numbers: measured, per test and speed."""
+    """Where the drive, not the controller, sets the numbers, and where a controller saturates itself."""
+    steady = ("steady speed", "speed_mean", "clamped", "i_q_mean", "i_q_ref_mean")
+    loaded = ("lowest speed under load", "load_speed_min", "load_clamped", "load_i_q_mean",
+              "load_i_q_ref_mean")
+    tests = (("table5", TABLE5_SPEEDS_RPM, steady), ("load", (LOAD_TEST.speed_rpm,), loaded))
     lines = []
-    for test, speeds in (("table5", TABLE5_SPEEDS_RPM), ("load", (LOAD_TEST.speed_rpm,))):
+    for test, speeds, keys in tests:
         for v in speeds:
             runs = {c: results[(test, c, v)] for c in CONTROLLERS if (test, c, v) in results}
-            if not runs:
-                continue
-            if test == "table5":
-                limited = {c: r for c, r in runs.items() if r["clamped"] > LIMITED_CLAMPED
-                           or abs(r["speed_mean"] / v - 1.0) > LIMITED_SPEED_ERROR}
-                keys = ("steady speed", "speed_mean", "clamped", "i_q_mean")
-            else:
-                limited = {c: r for c, r in runs.items() if (r.get("load_clamped") or 0.0) > LIMITED_CLAMPED}
-                keys = ("lowest speed under load", "load_speed_min", "load_clamped", "load_i_q_mean")
-            if limited:
-                lines.append(_limit_note(f"{test} {v:g} rpm", v, limited, *keys))
+            _, speed_key, clamped_key, _, ref_key = keys
+            drive, cycle = {}, {}
+            for c, r in runs.items():
+                if r.get(ref_key) is None:
+                    continue
+                one_sided = abs(r[ref_key]) >= LIMITED_SHARE * PAPER_A.i_q_max
+                off_speed = test == "table5" and abs(r[speed_key] / v - 1.0) > LIMITED_SPEED_ERROR
+                if one_sided or off_speed:
+                    drive[c] = r
+                elif r[clamped_key] > LIMITED_SHARE * 100.0:
+                    cycle[c] = r
+            if drive:
+                lines.append(_limit_note(f"{test} {v:g} rpm", v, drive, keys))
+            if cycle:
+                pi_holds = "pi" in runs and "pi" not in drive and "pi" not in cycle
+                lines.append(_cycle_note(f"{test} {v:g} rpm", cycle, keys, pi_holds))
     return lines
 
 
@@ -341,8 +363,9 @@ def run_bench(quick: bool = False, workers: int = DEFAULT_WORKERS,
           "cancel it: its change in this table is what physics allows there."]),
     ]
     limits = limit_lines(results)
-    none = "No run reached the drive's current or voltage limit."
-    sections.append(("Where physics says no: the drive's limits, measured", "\n".join(limits) or none, []))
+    none = "No run reached the drive's current or voltage limit, and none saturated in a limit cycle."
+    sections.append(("Where physics says no: the drive's limits (and saturating controllers), measured",
+                     "\n".join(limits) or none, []))
     oracle = oracle_lines(results)
     if oracle:
         sections.append(("Oracle: explicit law vs online piqp on every period", "\n".join(oracle), []))

@@ -38,9 +38,9 @@ class RunMetrics:
 
     Besides the paper's metrics: speed_mean (rpm, measured, steady window), i_q_mean and i_q_ref_mean
     (A, steady window), clamped (% of the steady periods with i_q_ref at ±i_q_max), step_clamped_s (s
-    with i_q_ref at ±i_q_max before the load: the acceleration at full current), and the same
-    while the load is on (load_clamped, load_i_q_mean, load_speed_min): they show when the drive, not
-    the controller, sets the numbers (current or voltage limit).
+    with i_q_ref at ±i_q_max before the load: the acceleration at full current), and the same while
+    the load is on (load_clamped, load_i_q_mean, load_i_q_ref_mean, load_speed_min): they show when
+    the drive, not the controller, sets the numbers (current or voltage limit).
     """
 
     label: str
@@ -67,6 +67,7 @@ class RunMetrics:
     load_recovery: float | None = None
     load_clamped: float | None = None
     load_i_q_mean: float | None = None
+    load_i_q_ref_mean: float | None = None
     load_speed_min: float | None = None
     torque_orders: dict[str, dict[str, float | bool]] = field(default_factory=dict)
     oracle: dict | None = None
@@ -124,6 +125,7 @@ def run_metrics(result: SimulationResult, label: str = "", oracle: dict | None =
                 "load_recovery": response.recovery_time,
                 "load_clamped": float(np.mean(at_limit[on])) * 100.0,
                 "load_i_q_mean": float(np.mean(result.i_q[on])),
+                "load_i_q_ref_mean": float(np.mean(result.i_q_ref[on])),
                 "load_speed_min": float(np.min(result.omega_m[on])) * RPM_PER_RAD_S}
     controller = result.config.get("controller_name") or result.config.get("controller", "")
     return RunMetrics(

@@ -53,3 +53,21 @@ def test_quick_bench_runs_and_writes_its_tables(tmp_path: pathlib.Path) -> None:
     assert metrics["SR"] > 0 and metrics["TRF"] > 0 and metrics["THD"] > 0
     text = (tmp_path / "table5-quick.md").read_text()
     assert f"| SR (rpm pk-pk) | {bench.QUICK_SCENARIO.speed_rpm:g} |" in text and "paper PI" in text
+
+
+def test_limits_tell_the_drive_from_a_limit_cycle() -> None:
+    i_q_max = bench.PAPER_A.i_q_max
+    results = {
+        # one-sided: full current asked, 2.3 A obtained, speed 25 % short -> the drive's voltage limit
+        ("table5", "pi", 3000.0): _metrics(speed_mean=2240.0, clamped=100.0, i_q_mean=2.3,
+                                           i_q_ref_mean=i_q_max),
+        # both limits half of the time, mean near 0, on speed -> the controller's own limit cycle
+        ("table5", "empsc", 300.0): _metrics(speed_mean=300.0, clamped=60.0, i_q_mean=0.3, i_q_ref_mean=0.3),
+        ("table5", "pi", 300.0): _metrics(speed_mean=300.0, clamped=0.0, i_q_mean=0.3, i_q_ref_mean=0.3),
+    }
+    lines = bench.limit_lines(results)
+    assert len(lines) == 2
+    drive = next(line for line in lines if "3000 rpm" in line)
+    assert "run out of voltage" in drive and "steady speed 2240 rpm" in drive and "2.30 A" in drive
+    cycle = next(line for line in lines if "300 rpm" in line)
+    assert "(empsc)" in cycle and "limit cycle" in cycle and "PI holds the same speed" in cycle
