@@ -112,6 +112,7 @@ class EmulatorNode:
         self.reason = ""
         self.period = 0
         self.last_command_period = -1
+        self.safe_since = -1  # period the current safe state began, −1 when not safe
         self.consecutive_misses = 0
         self._published_at = 0  # perf_counter_ns of the current measurement's publication
         self.latencies: deque[int] = deque(maxlen=LATENCY_WINDOW)
@@ -170,12 +171,14 @@ class EmulatorNode:
     def _enter_safe(self, reason: str) -> None:
         if self.state != "safe":
             self.state, self.reason = "safe", reason
+            self.safe_since = self.period
             self.counts["safe_entries"] += 1
             self.report(f"emulator: SAFE at period {self.period}: {reason}")
             self._publish_status()
 
     def _resume(self) -> None:
         self.state, self.reason = "ok", "runtime commands arriving"
+        self.safe_since = -1
         self.report(f"emulator: resumed at period {self.period}")
         self._publish_status()
 
@@ -208,6 +211,7 @@ class EmulatorNode:
             **{k: float(v) for k, v in self.counts.items()},
             "period": float(self.period),
             "last_command_period": float(self.last_command_period),
+            "safe_since_period": float(self.safe_since),
             "consecutive_misses": float(self.consecutive_misses),
             "sim_time": float(self.drive.sample.t),
             # wall-clock time of the loop so far: periods / wall_s is the loop's rate
@@ -299,7 +303,9 @@ class EmulatorNode:
             data = encode(m)
             self._published_at = time.perf_counter_ns()
             measurement_pub(data)
-            if o.mode == "realtime" or self.state == "safe":
+            if o.mode == "realtime" or not self._runtime_alive.is_set():
+                # realtime: one period; lockstep without a runtime: keep the drive moving at about
+                # its own pace (safe state) until a runtime comes back
                 deadline = self._published_at * 1e-9 + T_s
             else:
                 deadline = self._published_at * 1e-9 + o.command_timeout

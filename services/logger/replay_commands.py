@@ -14,7 +14,6 @@ import pathlib
 import sys
 
 from services.bus import add_zenoh_arguments, config_from_args, open_session
-from services.logger.replay import load_sessions, logged_controller, one_drive, publish, replay
 from services.progress import ProgressBar
 from services.runtime.artefacts import ArtefactUnavailable, ControllerRef, load_from_store
 from services.runtime.controller import UnsupportedArtefact, build_controller
@@ -41,6 +40,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _replay(args: argparse.Namespace) -> int:
+    # Imported here: every `empc` command imports this module to build its parser.
+    from services.logger.replay import load_sessions, logged_controller, one_drive, publish, replay
+
     files = [str(f) for f in args.files]
     if args.publish:
         bar = ProgressBar("replay --publish")

@@ -122,7 +122,8 @@ class RuntimeNode:
         self._status_seq = 0
         self._state = "starting"
         self._reason = ""
-        self._last_problem = ""
+        self._first_problem = ""  # the first problem since the last status, and how many followed
+        self._more_problems = 0
 
     # ----------------------------------------------------------------- per measurement
     def handle(self, data: bytes) -> None:
@@ -175,10 +176,11 @@ class RuntimeNode:
 
     def _flag(self, problem: str) -> None:
         """Note a problem for the next status, which goes out at once."""
-        first = self._last_problem == ""
-        self._last_problem = problem
-        if first:
-            self._wake.set()
+        if self._first_problem:
+            self._more_problems += 1
+            return
+        self._first_problem = problem
+        self._wake.set()
 
     # ----------------------------------------------------------------- hot swap
     def swap(self, ref: ControllerRef) -> dict:
@@ -199,6 +201,11 @@ class RuntimeNode:
         }
 
     def _on_swap_query(self, query: zenoh.Query) -> None:
+        # Loading and verifying take far longer than a period: do it on a thread of its own, so no
+        # Zenoh thread is held up, and answer from there.
+        threading.Thread(target=self._answer_swap, args=(query,), daemon=True).start()
+
+    def _answer_swap(self, query: zenoh.Query) -> None:
         text = str(query.parameters.get("controller") or "")
         if not text and query.payload is not None:
             text = query.payload.to_string()
@@ -206,8 +213,10 @@ class RuntimeNode:
             answer = self.swap(ControllerRef.parse(text.strip()))
         except Exception as error:  # the query gets the reason; the node keeps its controller
             query.reply_err(f"swap to {text!r} refused: {error}")
-            return
-        query.reply(query.key_expr, json.dumps(answer))
+        else:
+            query.reply(query.key_expr, json.dumps(answer))
+        finally:
+            query.drop()
 
     # ----------------------------------------------------------------- status
     def status(self) -> Status:
@@ -232,7 +241,10 @@ class RuntimeNode:
             }
             label = self.active.label
             period = self.active.params.T_s
-        problem, self._last_problem = self._last_problem, ""
+        problem, more = self._first_problem, self._more_problems
+        self._first_problem, self._more_problems = "", 0
+        if more:
+            problem += f" (and {more} more problems since the last status)"
         if self._state != "stopped":
             self._state = "degraded" if problem else "ok"
             self._reason = problem
