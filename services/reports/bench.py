@@ -60,7 +60,8 @@ PAPER_TABLE5 = {
 }
 PAPER_COLUMNS = ("PI", "MPC-ILC", "EMPSC")
 #: Our rows of Table 5 beyond the paper's: what the drive did (not in the paper).
-ROW_NAMES = {"speed_mean": "steady speed reached", "clamped": "i_q_ref at ±i_q_max"}
+ROW_NAMES = {"speed_mean": "steady speed reached", "clamped": "i_q_ref at ±i_q_max",
+             "i_fundamental": "phase-current fundamental (THD's denominator)"}
 #: Step to 2000 rpm: (overshoot rpm, settling s), as the paper states them (words where it gives no number).
 PAPER_STEP = {
     "PI": ("28", "0.32"), "MPC-ILC": ("> 0 (not given)", "0.28"), "EMPSC": ("0", "fastest (not given)"),
@@ -157,8 +158,8 @@ def table5(results: dict[tuple[str, str, float], dict]) -> str:
     controllers = [c for c in CONTROLLERS if any(k[1] == c for k in results)]
     header = ["metric", "rpm"] + [f"ours {c}" for c in controllers] + [f"paper {p}" for p in PAPER_COLUMNS]
     rows = []
-    for metric, unit in (("SR", "rpm pk-pk"), ("TRF", "% rated"), ("THD", "%"), ("speed_mean", "rpm"),
-                         ("clamped", "%")):
+    for metric, unit in (("SR", "rpm pk-pk"), ("TRF", "% rated"), ("THD", "%"), ("i_fundamental", "A"),
+                         ("speed_mean", "rpm"), ("clamped", "%")):
         for v in TABLE5_SPEEDS_RPM:
             if not any(("table5", c, v) in results for c in controllers):
                 continue

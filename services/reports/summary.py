@@ -36,7 +36,8 @@ CLAMP_TOL = 1e-9
 class RunMetrics:
     """Report figures of one run; rpm, %, s, Nm as in paper A's tables (None where not applicable).
 
-    Besides the paper's metrics: speed_mean (rpm, measured, steady window), i_q_mean and i_q_ref_mean
+    Besides the paper's metrics: i_fundamental (A, amplitude of the phase current's fundamental, the
+    THD's denominator), speed_mean (rpm, measured, steady window), i_q_mean and i_q_ref_mean
     (A, steady window), clamped (% of the steady periods with i_q_ref at ±i_q_max), step_clamped_s (s
     with i_q_ref at ±i_q_max before the load: the acceleration at full current), and the same while
     the load is on (load_clamped, load_i_q_mean, load_i_q_ref_mean, load_speed_min): they show when
@@ -53,6 +54,7 @@ class RunMetrics:
     SR_true: float
     TRF: float
     THD: float
+    i_fundamental: float
     overshoot: float
     overshoot_true: float
     settling: float
@@ -112,6 +114,7 @@ def run_metrics(result: SimulationResult, label: str = "", oracle: dict | None =
     meas = metrics.steady_window(result.t, start, end)
     true = metrics.steady_window(result.truth_t, start, end)
     f_e = PAPER_A.p * omega_ref / (2.0 * math.pi)
+    spectrum = metrics.harmonic_spectrum(result.truth_t[true], result.truth_i_abc[true, 0], f_e)
     at_limit = np.abs(result.i_q_ref) >= PAPER_A.i_q_max - CLAMP_TOL
     # the step response is judged on the record before the load, so the load dip is not "unsettled"
     before = result.t < end
@@ -138,7 +141,8 @@ def run_metrics(result: SimulationResult, label: str = "", oracle: dict | None =
         SR=metrics.speed_ripple(result.omega_m[meas]),
         SR_true=metrics.speed_ripple(result.truth_omega_m[true]),
         TRF=metrics.torque_ripple_factor(result.truth_tau_m[true]),
-        THD=metrics.current_thd(result.truth_t[true], result.truth_i_abc[true, 0], f_e),
+        THD=spectrum.thd,
+        i_fundamental=float(spectrum.amplitudes[0]),
         overshoot=metrics.overshoot(result.t[before], result.omega_m[before], omega_ref),
         overshoot_true=metrics.overshoot(
             result.truth_t[before_true], result.truth_omega_m[before_true], omega_ref),

@@ -14,7 +14,7 @@ from services.bus import Channel, drive_key
 from services.control import metrics
 from services.control.empsc import APPLIED_OUTPUTS, build_empsc_problem
 from services.control.mpc import OnlineQP
-from services.control.params import RPM_PER_RAD_S
+from services.control.params import PAPER_A, RPM_PER_RAD_S
 from services.control.scenarios import DRIVE_SEED, CheckedLaw, make_controller
 from services.control.simulation import SimulationResult, run_scenario
 from services.logger import McapSessionReader
@@ -76,12 +76,15 @@ def test_metrics_are_the_control_metrics_on_the_steady_half(
     result, _ = pi_run
     m = run_metrics(result)
     assert (m.steady_from, m.steady_to) == pytest.approx((SHORT_S / 2, SHORT_S))
-    w = result.t >= SHORT_S / 2
-    wt = result.truth_t >= SHORT_S / 2
+    w = metrics.steady_window(result.t, SHORT_S / 2, SHORT_S)
+    wt = metrics.steady_window(result.truth_t, SHORT_S / 2, SHORT_S)
     assert m.SR == metrics.speed_ripple(result.omega_m[w])
     assert m.SR_true == metrics.speed_ripple(result.truth_omega_m[wt])
     assert m.TRF == metrics.torque_ripple_factor(result.truth_tau_m[wt])
     assert m.SR == pytest.approx(np.ptp(result.omega_m[w]) * RPM_PER_RAD_S)
+    f_e = PAPER_A.p * result.omega_ref[0] / (2.0 * np.pi)
+    assert m.THD == metrics.current_thd(result.truth_t[wt], result.truth_i_abc[wt, 0], f_e)
+    assert m.speed_mean == pytest.approx(np.mean(result.omega_m[w]) * RPM_PER_RAD_S)
     assert m.load_dip is None and m.controller == "pi"
 
 
