@@ -35,7 +35,10 @@ class SigmaRanges(BaseModel):
 
 
 class PmsmEmpscSpec(SpecBase):
-    """Paper A's EMPSC + PDOB; SI units (rad/s, A, Nm, s).  Defaults are Tables 2 and 3."""
+    """Paper A's EMPSC + PDOB; SI units (rad/s, A, Nm, s).
+
+    Defaults are ``services.control.params.PAPER_A``: Tables 2 and 3, with the deviations documented there.
+    """
 
     J: Positive = Field(PAPER_A.J, description="Inertia (kg·m²).")
     F: NonNegative = Field(PAPER_A.F, description="Viscous friction (Nm·s/rad).")
