@@ -47,9 +47,9 @@ produce (0 … 3000 rpm steps, loads up to the current limit), and a σ outside 
 The QP is feasible on the whole parameter set: any u_c in [u_c1, u_c2] with U_i = u_c is feasible.
 
 Measured coverage: over 3 s steps to 300, 1200, 2000 and 3000 rpm and a 0.1 Nm load at 2000 rpm on
-the drive emulator (services.plants.PMSMDrive, FOAW speed), EMPSC and MPC-ESO reached at most 30 % of
-the d_x range, 67 % of the ε range (EMPSC at 300 rpm), 41 % of the u_c range, and 62 % of the
-speed range (the drive's voltage limit stops it near 2240 rpm).
+the drive emulator (services.plants.PMSMDrive, FOAW speed), EMPSC and MPC-ESO reached at most 28 % of
+the d_x range, 71 % of the ε range (EMPSC at 300 rpm), 44 % of the u_c range and 84 % of the speed
+range (3000 rpm and its overshoot).
 """
 
 from __future__ import annotations
