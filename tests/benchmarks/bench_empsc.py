@@ -59,7 +59,8 @@ def sample_sigma(problem, rng: np.random.Generator, count: int) -> np.ndarray:
 
 
 def main(quick: bool = False, *, horizons: tuple[int, ...] | None = None, limit: float | None = None,
-         ppopt_limit: float | None = None, n_points: int | None = None, only: str | None = None) -> dict:
+         ppopt_limit: float | None = None, n_points: int | None = None, only: str | None = None,
+         algorithm: str = PPOPT_ALGORITHM) -> dict:
     """Run the benchmark; ``quick``: N_p = 2 only, 30 points, ppopt limit 60 s, output in out/bench/quick."""
     from services.control.empsc import APPLIED_OUTPUTS, build_empsc_problem
 
@@ -93,7 +94,8 @@ def main(quick: bool = False, *, horizons: tuple[int, ...] | None = None, limit:
                     row.update({k: v for k, v in check_against_piqp(problem, points, res["values"], outputs)
                                 .items() if k in ("max_err", "mismatch")})
             if "ppopt" in workers:
-                res = workers["ppopt"].run("ppopt", ppopt_limit, problem=data, points=np.zeros((0, 6)))
+                res = workers["ppopt"].run("ppopt", ppopt_limit, problem=data, points=np.zeros((0, 6)),
+                                           algorithm=algorithm)
                 if "error" in res:
                     row["pp_error"] = res["error"]
                     if res["error"] == "timeout":
@@ -114,7 +116,7 @@ def main(quick: bool = False, *, horizons: tuple[int, ...] | None = None, limit:
         for worker in workers.values():
             worker.close()
     last = rows[-1]
-    summary = {"ppopt_algorithm": PPOPT_ALGORITHM, "ours_limit_s": limit, "ppopt_limit_s": ppopt_limit,
+    summary = {"ppopt_algorithm": algorithm, "ours_limit_s": limit, "ppopt_limit_s": ppopt_limit,
                "largest_N_p": last["N_p"], "largest_seconds": last.get("seconds"),
                "largest_ratio": last.get("ratio"),
                "errors": [f"N_p={r['N_p']}: {r['error']}" for r in rows if "error" in r],
@@ -124,8 +126,10 @@ def main(quick: bool = False, *, horizons: tuple[int, ...] | None = None, limit:
         summary["target_under_1s"] = isinstance(secs, float) and secs < TARGET_SECONDS
         summary["target_50x"] = (isinstance(ratio, float) and ratio >= TARGET_RATIO) or (
             isinstance(ratio, str) and float(ratio[1:]) >= TARGET_RATIO)
-    write_table("empsc", COLUMNS, rows, [f"{k}: {v}" for k, v in summary.items()], out_dir)
-    (out_dir / "empsc.json").write_text(json.dumps({"summary": summary, "rows": rows}, indent=1, default=str))
+    name = "empsc" if algorithm == PPOPT_ALGORITHM else f"empsc_{algorithm}"
+    write_table(name, COLUMNS, rows, [f"{k}: {v}" for k, v in summary.items()], out_dir)
+    payload = {"summary": summary, "rows": rows}
+    (out_dir / f"{name}.json").write_text(json.dumps(payload, indent=1, default=str))
     return {"summary": summary, "rows": rows}
 
 
@@ -137,6 +141,7 @@ def _cli() -> None:
     parser.add_argument("--ppopt-limit", type=float, default=None, help="ppopt's limit per horizon (s)")
     parser.add_argument("--points", type=int, default=None)
     parser.add_argument("--only", choices=("ours", "ppopt"), default=None)
+    parser.add_argument("--ppopt-algorithm", default=PPOPT_ALGORITHM)
     args = parser.parse_args()
     horizons = None
     if args.horizons:
@@ -146,7 +151,7 @@ def _cli() -> None:
             horizons += list(range(int(lo), int(hi or lo) + 1))
         horizons = tuple(horizons)
     main(args.quick, horizons=horizons, limit=args.limit, ppopt_limit=args.ppopt_limit,
-         n_points=args.points, only=args.only)
+         n_points=args.points, only=args.only, algorithm=args.ppopt_algorithm)
 
 
 if __name__ == "__main__":

@@ -1,7 +1,7 @@
 """MPQP1 (100 mp-QPs): ``services.explicit.solve`` against ppopt, side by side in one run.
 
     .venv/bin/python -m tests.benchmarks.bench_mpqp1 [--limit 100] [--points 200] [--problems 1,2,3]
-                                                     [--only ours|ppopt] [--quick]
+                                                     [--only ours|ppopt] [--ppopt-algorithm NAME] [--quick]
 
 For every problem, each solver runs in its own worker process (``tests.benchmarks.TimedWorker``)
 with the same per-problem time limit: ours through ``SolverSettings.time_limit``, ppopt (which has
@@ -59,7 +59,7 @@ def _warmup(name: str, problem: dict, limit: float) -> tuple[str, dict, float]:
 
 
 def run(problems: list, limit: float, n_points: int, which: tuple[str, ...], seed: int = 0,
-        partial: pathlib.Path | None = None) -> list[dict]:
+        partial: pathlib.Path | None = None, algorithm: str = PPOPT_ALGORITHM) -> list[dict]:
     """Both solvers on each problem; the rows so far are rewritten to ``partial`` after each one."""
     rng = np.random.default_rng(seed)
     rows = []
@@ -73,7 +73,7 @@ def run(problems: list, limit: float, n_points: int, which: tuple[str, ...], see
             row: dict = {"problem": item.name, "nz": p.nz, "m": p.m, "ntheta": p.ntheta}
             wall = time.perf_counter()
             if "ppopt" in workers:
-                res = workers["ppopt"].run("ppopt", limit, problem=data, points=points)
+                res = workers["ppopt"].run("ppopt", limit, problem=data, points=points, algorithm=algorithm)
                 if "error" in res:
                     row["pp_error"] = res["error"]
                 else:
@@ -112,8 +112,9 @@ def run(problems: list, limit: float, n_points: int, which: tuple[str, ...], see
     return rows
 
 
-def summarise(rows: list[dict], limit: float, which: tuple[str, ...]) -> dict:
-    summary: dict = {"problems": len(rows), "limit_s": limit, "ppopt_algorithm": PPOPT_ALGORITHM,
+def summarise(rows: list[dict], limit: float, which: tuple[str, ...],
+              algorithm: str = PPOPT_ALGORITHM) -> dict:
+    summary: dict = {"problems": len(rows), "limit_s": limit, "ppopt_algorithm": algorithm,
                      "ppopt_solvers": PPOPT_SOLVERS}
     if "ours" in which:
         done = [r for r in rows if r.get("seconds") is not None]
@@ -151,7 +152,8 @@ def summarise(rows: list[dict], limit: float, which: tuple[str, ...]) -> dict:
 
 
 def main(quick: bool = False, *, problems: list[int] | None = None, limit: float | None = None,
-         n_points: int | None = None, only: str | None = None, out_dir: pathlib.Path | None = None) -> dict:
+         n_points: int | None = None, only: str | None = None, out_dir: pathlib.Path | None = None,
+         algorithm: str = PPOPT_ALGORITHM) -> dict:
     """Run the benchmark; ``quick``: 3 small problems, 30 s limit, 30 points, output in out/bench/quick."""
     which = ("ppopt", "ours") if only is None else (only,)
     if "ppopt" in which and not ppopt_available():
@@ -166,8 +168,11 @@ def main(quick: bool = False, *, problems: list[int] | None = None, limit: float
     start = time.perf_counter()
     out_dir.mkdir(parents=True, exist_ok=True)
     name = "mpqp1" if only is None else f"mpqp1_{only}"
-    rows = run(selected, limit, n_points, which, partial=out_dir / f"{name}.partial.json")
-    summary = summarise(rows, limit, which)
+    if algorithm != PPOPT_ALGORITHM and "ppopt" in which:
+        name += f"_{algorithm}"
+    rows = run(selected, limit, n_points, which, partial=out_dir / f"{name}.partial.json",
+               algorithm=algorithm)
+    summary = summarise(rows, limit, which, algorithm)
     summary["wall_s"] = time.perf_counter() - start
     notes = [f"{k}: {v}" for k, v in summary.items()]
     write_table(name, COLUMNS, rows, notes, out_dir)
@@ -183,6 +188,8 @@ def _cli() -> None:
     parser.add_argument("--points", type=int, default=None, help="random θ checked per problem")
     parser.add_argument("--problems", type=str, default=None, help="1-based indices, e.g. 1,2,3 or 1-20")
     parser.add_argument("--only", choices=("ours", "ppopt"), default=None)
+    parser.add_argument("--ppopt-algorithm", default=PPOPT_ALGORITHM,
+                        help="a name of ppopt's mpqp_algorithm enum, e.g. geometric, combinatorial_graph")
     args = parser.parse_args()
     problems = None
     if args.problems:
@@ -190,7 +197,8 @@ def _cli() -> None:
         for part in args.problems.split(","):
             lo, _, hi = part.partition("-")
             problems += list(range(int(lo), int(hi or lo) + 1))
-    main(args.quick, problems=problems, limit=args.limit, n_points=args.points, only=args.only)
+    main(args.quick, problems=problems, limit=args.limit, n_points=args.points, only=args.only,
+         algorithm=args.ppopt_algorithm)
 
 
 if __name__ == "__main__":
