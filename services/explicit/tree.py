@@ -30,7 +30,9 @@ from .polytope import chebyshev, normalise
 #: Entries of the (vertices × candidate hyperplanes) matrix scored at once; bounds the builder's memory.
 _SCORE_CHUNK = 4_000_000
 #: Candidate planes scored exactly at a node; more are first ranked by a cheap proxy (see _score).
-_SCORED_CANDIDATES = 48
+#: On EMPSC N_p = 8 (247 laws) 200 found the same tree as scoring all (depth 18, 5588 nodes), 48 a
+#: deeper one (19, 5846) in 25 % less build time.
+_SCORED_CANDIDATES = 200
 #: Fixed irrational weights that project a rounded point to one number (see _unique_points).
 _HASH = np.sqrt(np.array([2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37, 41, 43, 47, 53, 59, 61, 67, 71], float))
 
@@ -437,8 +439,8 @@ def build_tree(
     feasible_set:
         Optionally (A_F, bound_F), the feasible set with its slack already added to b_F. Its rows on
         more than one coordinate are then tested in the tree, below each leaf only those relevant to
-        the leaf's cell (the rows a vertex of one of its pieces lies on: every facet of cell ∩ F that
-        is a row of F is covered by facets of the pieces), each as a node whose right child is the
+        the leaf's cell (the rows that nθ vertices of one of its pieces lie on: every facet of cell ∩ F
+        that is a row of F is covered by facets of the pieces), each as a node whose right child is the
         leaf of law ``n_laws``, "outside". This replaces a test of all of F's rows by a few tests per
         point. Single-coordinate rows (the box) are left to the evaluators, where they are cheap.
     progress:
@@ -516,9 +518,12 @@ def build_tree(
         if feasible_set is None or rows_bound.size == 0:
             slot[side] = _leaf(law)
             return 0
-        points = np.vstack([p.vertices for p in pieces_here])
-        distance = np.abs(points @ scaled_A.T - scaled_bound).min(axis=0)
-        relevant = np.flatnonzero(distance <= TREE_FEASIBLE_ROW_TOL)
+        # A facet of cell ∩ F on row i is covered by facets of pieces, and a facet holds ≥ nθ vertices.
+        relevant = np.flatnonzero(np.any([
+            np.count_nonzero(np.abs(p.vertices @ scaled_A.T - scaled_bound) <= TREE_FEASIBLE_ROW_TOL,
+                             axis=0) >= ntheta
+            for p in pieces_here
+        ], axis=0))
         for row in relevant.tolist():
             slot[side] = len(node_normal)
             node_normal.append(rows_A[row])
