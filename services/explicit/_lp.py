@@ -23,6 +23,8 @@ def _solver() -> highs_core._Highs:
         # The bare binding: highspy.Highs adds a banner on stdout and callback plumbing per solve.
         solver = highs_core._Highs()
         solver.setOptionValue("output_flag", False)
+        # Presolve costs more than it saves on LPs of a few dozen dense rows (measured: half the time).
+        solver.setOptionValue("presolve", "off")
         _local.solver = solver
     return solver
 
