@@ -25,6 +25,8 @@ from .summary import RunMetrics  # noqa: E402
 #: Electrical periods shown in the zoom, and the shortest zoom (s) at low speed.
 ZOOM_PERIODS = 6
 ZOOM_MIN_S = 0.02
+#: Time shown before and after the load window (s).
+LOAD_MARGIN_S = 0.3
 #: Points drawn per full-run trace (the truth has 20 kHz samples; more would only slow the plot down).
 MAX_POINTS = 20_000
 COLUMN_WIDTH_IN = 4.0
@@ -58,9 +60,19 @@ def _save(fig: plt.Figure, path: pathlib.Path) -> pathlib.Path:
     return path
 
 
+def _load_span(result: SimulationResult) -> tuple[float, float] | None:
+    """The load window with LOAD_MARGIN_S either side, or None for a run without a load."""
+    s = result.config.get("scenario", {})
+    if not s.get("load_nm") or s.get("load_from") is None:
+        return None
+    end = s.get("load_to") if s.get("load_to") is not None else s.get("duration", result.t[-1])
+    return s["load_from"] - LOAD_MARGIN_S, end + LOAD_MARGIN_S
+
+
 def plot_speed(runs: list[tuple[SimulationResult, RunMetrics]], path: pathlib.Path) -> pathlib.Path:
-    """Measured (FOAW) and true speed, and the reference (rpm)."""
-    fig, axes = _figure(len(runs))
+    """Measured (FOAW) and true speed, and the reference (rpm); a third row around the load, if any."""
+    loaded = any(_load_span(r) is not None for r, _ in runs)
+    fig, axes = _figure(len(runs), rows=3 if loaded else 2)
     for j, (r, m) in enumerate(runs):
         s, st = _stride(len(r.t)), _stride(len(r.truth_t))
         top, bottom = axes[0, j], axes[1, j]
@@ -74,8 +86,19 @@ def plot_speed(runs: list[tuple[SimulationResult, RunMetrics]], path: pathlib.Pa
         bottom.plot(r.truth_t[wt], r.truth_omega_m[wt] * RPM_PER_RAD_S, lw=0.7, label="true")
         bottom.set_title(f"steady: SR {m.SR:.3g} rpm measured, {m.SR_true:.2g} rpm true", fontsize=8)
         bottom.set_xlabel("t (s)")
+        span = _load_span(r)
+        if span is not None:
+            w, wt = (r.t >= span[0]) & (r.t < span[1]), (r.truth_t >= span[0]) & (r.truth_t < span[1])
+            st = _stride(int(wt.sum()))
+            axes[2, j].plot(r.t[w], r.omega_m[w] * RPM_PER_RAD_S, lw=0.6, label="measured (FOAW)")
+            t_true, w_true = r.truth_t[wt][::st], r.truth_omega_m[wt][::st]
+            axes[2, j].plot(t_true, w_true * RPM_PER_RAD_S, lw=0.6, label="true")
+            axes[2, j].set_title(f"load {m.load_nm:g} Nm: dip {m.load_dip:.3g} rpm", fontsize=8)
+            axes[2, j].set_xlabel("t (s)")
     axes[0, 0].set_ylabel("speed (rpm)")
     axes[1, 0].set_ylabel("speed (rpm), zoom")
+    if loaded:
+        axes[2, 0].set_ylabel("speed (rpm), load")
     axes[0, 0].legend(fontsize=7, loc="lower right")
     return _save(fig, path)
 

@@ -88,9 +88,13 @@ def test_metrics_are_the_control_metrics_on_the_steady_half(
     assert m.load_dip is None and m.controller == "pi"
 
 
-def test_load_is_cut_out_of_the_steady_window_and_measured() -> None:
+def test_load_is_cut_out_of_the_steady_window_and_measured(tmp_path: pathlib.Path) -> None:
     result = _run(duration=1.0, load_nm=0.1, load_from=0.7, load_to=0.9)
     m = run_metrics(result)
+    path = write_run(tmp_path / "load.mcap", result, "pi")
+    done = build_report([path], tmp_path / "report")
+    assert done["metrics"][0] == run_metrics(result, label=m.label)
+    assert all(p.read_bytes()[:8] == PNG_MAGIC for p in done["plots"]) and len(done["plots"]) == 4
     assert m.steady_to == 0.7 and m.steady_from == pytest.approx(0.35)
     # 0.1 Nm on a 125 Hz speed loop: a dip of several rpm, visible in both speeds
     assert m.load_dip > 1.0 and m.load_dip_true > 1.0
