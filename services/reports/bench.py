@@ -201,7 +201,7 @@ def step_table(results: dict[tuple[str, str, float], dict]) -> str:
     """The step to 2000 rpm: overshoot (measured and true) and settling, with the paper's and the targets."""
     pi = results.get(("table5", "pi", STEP_SPEED_RPM))
     header = ["controller", "overshoot rpm (measured)", "overshoot rpm (true)", "settling s (2 %)",
-              "s at ±i_q_max", "no overshoot (true ≤ 1 rpm)", "settles faster than PI"]
+              "s at full current from t = 0", "no overshoot (true ≤ 1 rpm)", "settles faster than PI"]
     rows = []
     for c in CONTROLLERS:
         r = results.get(("table5", c, STEP_SPEED_RPM))
@@ -215,10 +215,23 @@ def step_table(results: dict[tuple[str, str, float], dict]) -> str:
             faster = f"MISSED ({r['settling']:.3g} s vs {pi['settling']:.3g} s)"
         flat = r["overshoot_true"] <= OVERSHOOT_TOL_RPM
         rows.append([c, cell(r["overshoot"]), cell(r["overshoot_true"], 2), cell(r["settling"]),
-                     cell(r.get("step_clamped_s")),
+                     cell(r.get("full_current_s")),
                      "met" if flat else f"MISSED ({r['overshoot_true']:.2g} rpm)", faster])
     rows += [[f"paper {k}", v[0], "-", v[1], "-", "-", "-"] for k, v in PAPER_STEP.items()]
     return markdown_table(header, rows)
+
+
+def step_notes(results: dict[tuple[str, str, float], dict]) -> list[str]:
+    """Where the current limit, not the controller, sets the settling time (measured)."""
+    runs = {c: results[("table5", c, STEP_SPEED_RPM)] for c in CONTROLLERS
+            if ("table5", c, STEP_SPEED_RPM) in results}
+    bound = {c: r for c, r in runs.items() if r["settling"] <= r["full_current_s"] + PAPER_A.T_s}
+    if not bound:
+        return []
+    return [f"{', '.join(bound)}: within the 2 % band after {_span(bound, 'settling', 3)} s, while still "
+            f"accelerating at ±{PAPER_A.i_q_max:g} A (full current for {_span(bound, 'full_current_s', 3)} s "
+            "from t = 0): the current limit sets the settling time, and no controller can settle faster "
+            "than the drive's full-current acceleration allows."]
 
 
 def load_table(results: dict[tuple[str, str, float], dict]) -> str:
@@ -354,7 +367,7 @@ def run_bench(quick: bool = False, workers: int = DEFAULT_WORKERS,
           "TRF: pk-pk of the generated torque / 0.0955 Nm. THD: true phase-a current, orders 2–40.",
           "paper MPC-ILC is not implemented here; our mpc-eso is a different MPC baseline beside it."]),
         ("Change against PI (negative is better)", improvement_table(results), []),
-        ("Step from standstill to 2000 rpm", step_table(results), []),
+        ("Step from standstill to 2000 rpm", step_table(results), step_notes(results)),
         ("Load 0.1 Nm from 7 s to 9 s at 2000 rpm", load_table(results),
          ["dip: largest drop of the speed below its pre-load mean while the load is on; "
           "recovery: back within 10 % of the dip."]),

@@ -38,8 +38,8 @@ class RunMetrics:
 
     Besides the paper's metrics: i_fundamental (A, amplitude of the phase current's fundamental, the
     THD's denominator), speed_mean (rpm, measured, steady window), i_q_mean and i_q_ref_mean
-    (A, steady window), clamped (% of the steady periods with i_q_ref at ±i_q_max), step_clamped_s (s
-    with i_q_ref at ±i_q_max before the load: the acceleration at full current), and the same while
+    (A, steady window), clamped (% of the steady periods with i_q_ref at ±i_q_max), full_current_s (s
+    from t = 0 until i_q_ref first leaves ±i_q_max: the acceleration at full current), and the same while
     the load is on (load_clamped, load_i_q_mean, load_i_q_ref_mean, load_speed_min): they show when
     the drive, not the controller, sets the numbers (current or voltage limit).
     """
@@ -62,7 +62,7 @@ class RunMetrics:
     i_q_mean: float
     i_q_ref_mean: float
     clamped: float
-    step_clamped_s: float
+    full_current_s: float
     load_nm: float = 0.0
     load_dip: float | None = None
     load_dip_true: float | None = None
@@ -100,6 +100,14 @@ def torque_orders(
         amplitude = float(spectrum.amplitudes[order - 1]) if order <= len(spectrum.amplitudes) else math.nan
         out[str(order)] = {"hz": frequency, "amplitude": amplitude, "above_nyquist": frequency >= nyquist}
     return out
+
+
+def _full_current_time(t: np.ndarray, at_limit: np.ndarray) -> float:
+    """Time from the step at t = 0 until the command first leaves the current limit (s)."""
+    left = np.flatnonzero(~at_limit)
+    if left.size == 0:
+        return float(t[-1] - t[0])
+    return float(t[left[0]] - t[0])
 
 
 def run_metrics(result: SimulationResult, label: str = "", oracle: dict | None = None) -> RunMetrics:
@@ -151,7 +159,7 @@ def run_metrics(result: SimulationResult, label: str = "", oracle: dict | None =
         i_q_mean=float(np.mean(result.i_q[meas])),
         i_q_ref_mean=float(np.mean(result.i_q_ref[meas])),
         clamped=float(np.mean(at_limit[meas])) * 100.0,
-        step_clamped_s=float(np.sum(at_limit[before])) * PAPER_A.T_s,
+        full_current_s=_full_current_time(result.t, at_limit),
         load_nm=load_nm,
         torque_orders=torque_orders(result, true, f_e),
         oracle=oracle if oracle is not None else result.config.get("oracle"),

@@ -71,3 +71,10 @@ def test_limits_tell_the_drive_from_a_limit_cycle() -> None:
     assert "run out of voltage" in drive and "steady speed 2240 rpm" in drive and "2.30 A" in drive
     cycle = next(line for line in lines if "300 rpm" in line)
     assert "(empsc)" in cycle and "limit cycle" in cycle and "PI holds the same speed" in cycle
+
+
+def test_step_notes_name_the_runs_the_current_limit_settles() -> None:
+    results = {("table5", "pi", 2000.0): _metrics(settling=0.2165, full_current_s=0.223),
+               ("table5", "empsc", 2000.0): _metrics(settling=0.30, full_current_s=0.10)}
+    (note,) = bench.step_notes(results)
+    assert note.startswith("pi:") and "0.216 s" in note and "0.223 s" in note
