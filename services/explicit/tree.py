@@ -29,6 +29,9 @@ from .polytope import chebyshev, normalise
 
 #: Entries of the (vertices × candidate hyperplanes) matrix scored at once; bounds the builder's memory.
 _SCORE_CHUNK = 4_000_000
+#: Points descended together by locate_batch: blocks of this size stay in cache; on EMPSC N_p = 8
+#: 32768 gave 3.1 Mpoints/s against 2.9 for 8192 and 3.0 for 131072 (one core).
+_BATCH_CHUNK = 32_768
 #: Candidate planes scored exactly at a node; more are first ranked by a cheap proxy (see _score).
 #: On EMPSC N_p = 8 (247 laws) 200 found the same tree as scoring all (depth 18, 5588 nodes), 48 a
 #: deeper one (19, 5846) in 25 % less build time.
@@ -68,6 +71,7 @@ class SearchTree:
     depth: int
     outside: int | None = None
     _nodes: tuple = field(init=False, repr=False)
+    _children: np.ndarray = field(init=False, repr=False)
     _locate: Callable[[Sequence[float]], int] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -94,6 +98,7 @@ class SearchTree:
             )
         )
         self._locate = _compile_locate(self.ntheta, self._nodes, self.root)
+        self._children = np.stack([self.left, self.right], axis=1)
 
     @property
     def ntheta(self) -> int:
@@ -125,18 +130,31 @@ class SearchTree:
         thetas = np.asarray(thetas, dtype=float)
         if thetas.ndim != 2 or thetas.shape[1] != self.ntheta:
             raise ValueError(f"thetas must have shape (k, {self.ntheta}), got {thetas.shape}")
-        node = np.full(thetas.shape[0], self.root, dtype=np.int64)
+        leaf = np.empty(thetas.shape[0], dtype=np.int64)
+        for lo in range(0, thetas.shape[0], _BATCH_CHUNK):
+            leaf[lo:lo + _BATCH_CHUNK] = self._descend(thetas[lo:lo + _BATCH_CHUNK])
+        return -leaf - 1
+
+    def _descend(self, thetas: np.ndarray) -> np.ndarray:
+        """Leaf codes of a block of points. The points still descending are kept packed (their
+        coordinates, node and position), so that each level touches only those."""
+        leaf = np.full(thetas.shape[0], self.root, dtype=np.int64)
         if self.root < 0:
-            return -node - 1
-        rows = np.arange(thetas.shape[0])
+            return leaf
+        position = np.arange(thetas.shape[0])
+        node = leaf.copy()
         for _ in range(self.depth):
-            here = node[rows]
-            go_left = np.einsum("ij,ij->i", self.normal[here], thetas[rows]) <= self.offset[here]
-            node[rows] = np.where(go_left, self.left[here], self.right[here])
-            rows = rows[node[rows] >= 0]
-            if rows.size == 0:
-                break
-        return -node - 1
+            # ~(a ≤ c) rather than a > c sends NaN right, as the single-point descent does.
+            right = ~(np.einsum("ij,ij->i", self.normal[node], thetas) <= self.offset[node])
+            node = self._children[node, right.astype(np.intp)]
+            done = node < 0
+            if done.any():
+                leaf[position[done]] = node[done]
+                going = ~done
+                if not going.any():
+                    break
+                position, node, thetas = position[going], node[going], thetas[going]
+        return leaf
 
     def to_dict(self) -> dict:
         """Plain lists and ints, for a JSON law file; :meth:`from_dict` inverts it exactly."""
