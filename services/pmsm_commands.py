@@ -41,6 +41,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     report.add_argument("--out", type=pathlib.Path, default=DEFAULT_REPORT_DIR,
                         help="folder for report.md, metrics.json and the PNGs")
     report.add_argument("--no-plots", action="store_true", help="the tables only")
+    report.add_argument("--drive", default=None,
+                        help="drive id in a live session with several drives (default: all topics)")
     report.set_defaults(func=_report)
 
     bench = subparsers.add_parser("bench", help="reproduce a paper's results")
@@ -95,7 +97,7 @@ def _simulate(args: argparse.Namespace) -> int:
 def _report(args: argparse.Namespace) -> int:
     from services.reports.report import build_report
 
-    done = build_report(args.runs, args.out, plots=not args.no_plots)
+    done = build_report(args.runs, args.out, plots=not args.no_plots, drive=args.drive)
     print(done["markdown"])
     print(f"wrote {args.out / 'report.md'}, {args.out / 'metrics.json'}"
           + "".join(f", {p}" for p in done["plots"]))

@@ -18,10 +18,17 @@ def _labels(paths: Sequence[pathlib.Path], metrics: list[RunMetrics]) -> list[st
             for label, p in zip(labels, paths, strict=True)]
 
 
-def build_report(paths: Sequence[str | pathlib.Path], out: pathlib.Path, plots: bool = True) -> dict:
-    """Read each MCAP run, compute its metrics, write report.md, metrics.json and the PNGs into ``out``."""
+def build_report(paths: Sequence[str | pathlib.Path], out: pathlib.Path, plots: bool = True,
+                 drive: str | None = None) -> dict:
+    """Read each MCAP run, compute its metrics, write report.md, metrics.json and the PNGs into ``out``.
+
+    ``drive`` picks one drive's topics in a live session that recorded several (default: all).
+    """
     paths = [pathlib.Path(p) for p in paths]
-    logged = [read_run(p) for p in paths]
+    logged = [read_run(p, drive) for p in paths]
+    for run in logged:
+        # a live session carries no run config; its commands name the controller (NAME@VERSION)
+        run.result.config.setdefault("controller_name", run.controller_label)
     first = [run_metrics(run.result) for run in logged]
     labels = _labels(paths, first)
     runs = [run_metrics(run.result, label=label) for run, label in zip(logged, labels, strict=True)]

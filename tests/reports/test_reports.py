@@ -145,3 +145,14 @@ def test_report_labels_identical_runs_by_file(pi_run: tuple[SimulationResult, pa
     labels = [m.label for m in done["metrics"]]
     assert labels[0] == labels[1] == f"pi {SPEED_RPM:g} rpm ({path.name})"
     assert all(isinstance(m, RunMetrics) for m in done["metrics"])
+
+
+def test_a_session_without_run_config_is_reported_from_its_messages(
+    pi_run: tuple[SimulationResult, pathlib.Path], tmp_path: pathlib.Path,
+) -> None:
+    """A live session has no run config: speed from the commands' omega_ref, name from their controller."""
+    result, _ = pi_run
+    path = write_run(tmp_path / "live.mcap", result, "paper-a-empsc@2", config={})
+    (m,) = build_report([path], tmp_path / "report", plots=False)["metrics"]
+    assert m.label == f"paper-a-empsc@2 {SPEED_RPM:g} rpm"
+    assert m.duration == pytest.approx(SHORT_S) and m.SR == run_metrics(result).SR
