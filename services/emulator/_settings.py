@@ -25,3 +25,9 @@ OVERRUN_FRACTION = 0.5
 #: Realtime with sleeping: wake up this long before the tick and spin the rest (s), since a sleep
 #: overshoots by tens of µs.
 SPIN_BEFORE_TICK_S = 100e-6
+#: Commands are read from a FIFO channel of this many samples (the "channel" handler).
+CHANNEL_CAPACITY = 256
+#: After publishing a measurement, spin on the command channel this long (s) — a round trip takes a
+#: few hundred µs — before polling it between sleeps of POLL_SLEEP_S.
+SPIN_WAIT_S = 2e-3
+POLL_SLEEP_S = 1e-4

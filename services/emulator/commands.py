@@ -56,6 +56,12 @@ def register_serve(serve_subparsers: argparse._SubParsersAction) -> None:
     tuning.add_argument(
         "--busy-wait", action="store_true", help="realtime: spin to each tick instead of sleeping"
     )
+    tuning.add_argument(
+        "--handler",
+        choices=("callback", "channel"),
+        default="callback",
+        help="receive commands in a callback, or from a polled FIFO channel",
+    )
     tuning.add_argument("--no-truth", action="store_true", help="do not publish the truth channel")
     tuning.add_argument("--cpu", type=int, default=None, help="pin the process to this CPU")
     add_zenoh_arguments(pmsm)
@@ -76,6 +82,7 @@ def _serve_pmsm(args: argparse.Namespace) -> int:
         express=args.express,
         busy_wait=args.busy_wait,
         truth=not args.no_truth,
+        handler=args.handler,
     )
     with open_session(config_from_args(args)) as session:
         summary = EmulatorNode(session, args.drive, drive, options, printer()).run(stop)

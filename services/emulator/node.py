@@ -41,12 +41,15 @@ from services.bus import (
     liveliness_key,
 )
 from services.emulator._settings import (
+    CHANNEL_CAPACITY,
     LATENCY_WINDOW,
     LOCKSTEP_COMMAND_TIMEOUT_S,
     NODE_NAME,
     OVERRUN_FRACTION,
+    POLL_SLEEP_S,
     SAFE_AFTER_PERIODS,
     SPIN_BEFORE_TICK_S,
+    SPIN_WAIT_S,
     START_SETTLE_S,
     START_TIMEOUT_S,
     STATUS_EVERY_PERIODS,
@@ -71,6 +74,7 @@ class EmulatorOptions:
     start_timeout: float = START_TIMEOUT_S
     express: bool = False
     busy_wait: bool = False
+    handler: str = "callback"  # how commands are received: "callback" or "channel" (FIFO, polled)
     truth: bool = True
     status_every: int = STATUS_EVERY_PERIODS
 
@@ -108,6 +112,7 @@ class EmulatorNode:
         self._runtime_alive = threading.Event()
         self._status_seq = 0
         self._loop_started = 0.0
+        self._wait_ns = self._physics_ns = 0
         self.state = "starting"
         self.reason = ""
         self.period = 0
@@ -149,6 +154,8 @@ class EmulatorNode:
     # ----------------------------------------------------------------- one period
     def _await_command(self, k: int, deadline: float) -> Command | None:
         """The command answering measurement k, if it arrives before ``deadline`` (perf_counter s)."""
+        if self.options.handler == "channel":
+            return self._poll_channel(k, deadline)
         while True:
             remaining = deadline - time.perf_counter()
             try:
@@ -160,13 +167,47 @@ class EmulatorNode:
                     return None
                 continue
             received, command = item
-            if command.measurement_seq == k:
-                self.latencies.append(received - self._published_at)
+            if self._answers(k, received, command):
                 return command
-            if command.measurement_seq < k:
-                self.counts["late"] += 1  # answered a period that is over: ignored, as the spec says
-            else:
-                self.counts["duplicates"] += 1  # cannot answer a measurement not yet sent: not ours
+
+    def _poll_channel(self, k: int, deadline: float) -> Command | None:
+        """Like :meth:`_await_command`, reading the subscriber's FIFO channel.
+
+        The samples queue up in Zenoh's own threads, without Python's GIL; this thread spins on the
+        channel for up to SPIN_WAIT_S (the usual round trip), then polls it between short sleeps
+        (or spins to the deadline with busy-wait), so it neither waits for a GIL hand-over nor burns
+        a core through a long lockstep timeout.
+        """
+        try_recv = self._command_sub.try_recv
+        spin_until = deadline if self.options.busy_wait else time.perf_counter() + SPIN_WAIT_S
+        while True:
+            sample = try_recv()
+            if sample is None:
+                now = time.perf_counter()
+                if now >= deadline or not self._runtime_alive.is_set():
+                    return None
+                if now > spin_until:
+                    time.sleep(POLL_SLEEP_S)
+                continue
+            received = time.perf_counter_ns()
+            try:
+                command = decode(sample.payload.to_bytes(), Command)
+            except DecodeError:
+                self.counts["undecodable"] += 1
+                continue
+            if self._answers(k, received, command):
+                return command
+
+    def _answers(self, k: int, received: int, command: Command) -> bool:
+        """Whether ``command`` answers measurement k; counts the ones that do not."""
+        if command.measurement_seq == k:
+            self.latencies.append(received - self._published_at)
+            return True
+        if command.measurement_seq < k:
+            self.counts["late"] += 1  # answered a period that is over: ignored, as the spec says
+        else:
+            self.counts["duplicates"] += 1  # cannot answer a measurement not yet sent: not ours
+        return False
 
     def _enter_safe(self, reason: str) -> None:
         if self.state != "safe":
@@ -216,6 +257,8 @@ class EmulatorNode:
             "sim_time": float(self.drive.sample.t),
             # wall-clock time of the loop so far: periods / wall_s is the loop's rate
             "wall_s": time.perf_counter() - self._loop_started if self._loop_started else 0.0,
+            "wait_s": self._wait_ns * 1e-9,
+            "physics_s": self._physics_ns * 1e-9,
         }
         return Status(
             seq=self._status_seq,
@@ -249,8 +292,9 @@ class EmulatorNode:
             drive_key(self.drive_id, Channel.TRUTH), congestion_control=block
         )
         self._status_pub = self.session.declare_publisher(drive_key(self.drive_id, Channel.STATUS))
+        handler = zenoh.handlers.FifoChannel(CHANNEL_CAPACITY) if o.handler == "channel" else self._on_command
         self._command_sub = self.session.declare_subscriber(
-            drive_key(self.drive_id, Channel.COMMAND), self._on_command
+            drive_key(self.drive_id, Channel.COMMAND), handler
         )
         self._token_sub = self.session.liveliness().declare_subscriber(
             liveliness_key(self.drive_id, "runtime"), self._on_token, history=True
@@ -310,10 +354,14 @@ class EmulatorNode:
             else:
                 deadline = self._published_at * 1e-9 + o.command_timeout
             command = self._await_command(k, deadline)
+            waited = time.perf_counter_ns()
             held = self._choose_command(command, held)
             sample, batch = self.drive.step(held)
             if o.truth:
                 truth_pub(encode(truth_message(k, batch)))
+            # where the wall clock goes: waiting for the loop (bus + runtime) or simulating the drive
+            self._wait_ns += waited - self._published_at
+            self._physics_ns += time.perf_counter_ns() - waited
             k += 1
             if k % o.status_every == 0:
                 self._publish_status()

@@ -1,0 +1,256 @@
+"""The closed loop over Zenoh between separate processes (issue 5, "Targets").
+
+    .venv/bin/python -m tests.benchmarks.bench_loop            # lockstep 5 s, realtime 60 s per variant
+    .venv/bin/python -m tests.benchmarks.bench_loop --quick    # lockstep 0.5 s, realtime 2 s per variant
+
+- **lockstep**: closed-loop periods per second of wall clock, emulator and runtime in two processes
+  (target ≥ 5000/s). The emulator reports where its wall clock went: waiting for the command (bus +
+  runtime) or simulating the drive (services.plants.PMSMDrive.step + the truth message), so the rate
+  the bus and runtime alone would allow (periods / wait time) is reported beside the real one.
+- **realtime** at T_s = 0.5 ms (2 kHz): the fraction of periods whose command missed its deadline
+  (one period after the measurement; target ≤ 0.1 %) and the p99 measurement-to-command latency seen
+  by the emulator (target < 300 µs), for each variant of VARIANTS: express publishers, busy-wait
+  pacing, the channel handler instead of the callback, CPU affinity, and all of them. A period the
+  emulator itself starts more than T_s/2 late (its physics or the OS) is an overrun, counted apart.
+
+The controller is the shipped paper-a-empsc when the store holds it, else a short-horizon EMPSC
+compiled into a scratch store (its look-up is cheaper, which flatters nothing but the runtime's share).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import pathlib
+import re
+import tempfile
+import time
+
+from services.runtime.artefacts import ArtefactUnavailable, ControllerRef, load_from_store
+from services.runtime.process import Children, free_port
+from services.synthesis._settings import DEFAULT_STORE
+from tests.integration.loop import compile_store
+
+TARGET_LOCKSTEP_RATE = 5000.0
+TARGET_MISS_FRACTION = 1e-3
+TARGET_P99_S = 300e-6
+LOCKSTEP_S = (5.0, 0.5)  # simulated seconds: full, quick
+REALTIME_S = (60.0, 2.0)  # wall-clock seconds per variant: full, quick
+SHIPPED = "paper-a-empsc@latest"
+DRIVE = "bench"
+#: Bounds of the waits (s).
+READY_TIMEOUT_S = 120.0
+RUN_TIMEOUT_S = 900.0
+#: name -> (emulator options, runtime options). Two cores here: the emulator on CPU 0, the runtime on 1.
+VARIANTS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
+    "baseline (callback, sleep pacing)": ((), ()),
+    "express publishers": (("--express",), ("--express",)),
+    "busy-wait pacing": (("--busy-wait",), ()),
+    "channel handler (runtime)": ((), ("--handler", "channel")),
+    "channel handler (emulator, polled)": (("--handler", "channel"), ()),
+    "cpu affinity": (("--cpu", "0"), ("--cpu", "1")),
+    "all of them": (
+        ("--express", "--busy-wait", "--cpu", "0"),
+        ("--express", "--handler", "channel", "--cpu", "1"),
+    ),
+}
+
+
+def _controller(scratch: pathlib.Path) -> tuple[pathlib.Path, str]:
+    try:
+        loaded = load_from_store(DEFAULT_STORE, ControllerRef.parse(SHIPPED))
+        return DEFAULT_STORE, f"{loaded.manifest['name']}@{loaded.manifest['version']}"
+    except ArtefactUnavailable:
+        store = scratch / "store"
+        return store, compile_store(store)[0]
+
+
+def _summary(children: Children, name: str) -> dict:
+    for line in children.output(name).splitlines():
+        if line.startswith("emulator: done "):
+            return json.loads(line.removeprefix("emulator: done "))
+    raise RuntimeError(f"{name} printed no summary:\n{children.output(name)[-2000:]}")
+
+
+def _runtime_p99(children: Children, name: str) -> float | None:
+    found = re.search(r"latency p99 (\d+) µs", children.output(name))
+    return float(found.group(1)) * 1e-6 if found else None
+
+
+def run_loop(
+    folder: pathlib.Path,
+    store: pathlib.Path,
+    controller: str,
+    emulator_args: tuple[str, ...],
+    runtime_args: tuple[str, ...],
+    wall_limit: float | None,
+) -> dict:
+    """One runtime and one emulator process; stops the emulator after ``wall_limit`` s if given."""
+    children = Children(folder)
+    zenoh_args = ("--zenoh-port", str(free_port()))
+    try:
+        children.start(
+            "runtime",
+            "services.runtime",
+            "serve",
+            "runtime",
+            "--drive",
+            DRIVE,
+            "--controller",
+            controller,
+            "--store",
+            str(store),
+            *runtime_args,
+            *zenoh_args,
+        )
+        children.start(
+            "emulator",
+            "services.emulator",
+            "serve",
+            "emulator",
+            "pmsm",
+            "--drive",
+            DRIVE,
+            *emulator_args,
+            *zenoh_args,
+        )
+        children.wait_for_line("runtime", "ready", READY_TIMEOUT_S)
+        children.wait_for_line("emulator", "running", READY_TIMEOUT_S)
+        emulator = children.children["emulator"]
+        if wall_limit is not None:
+            time.sleep(wall_limit)
+            children.stop("emulator")
+        emulator.wait(timeout=RUN_TIMEOUT_S)
+        children.stop("runtime")
+        summary = _summary(children, "emulator")
+        summary["runtime_compute_p99_s"] = _runtime_p99(children, "runtime")
+        return summary
+    finally:
+        children.stop_all()
+
+
+def _lockstep(
+    folder: pathlib.Path, store: pathlib.Path, controller: str, seconds: float, truth: bool
+) -> dict:
+    args = ("--mode", "lockstep", "--duration", str(seconds), *(() if truth else ("--no-truth",)))
+    s = run_loop(folder, store, controller, args, (), None)
+    return {
+        "periods": s["period"],
+        "wall_s": s["wall_s"],
+        "periods_per_s": s["period"] / s["wall_s"],
+        "physics_share": s["physics_s"] / s["wall_s"],
+        "periods_per_s_without_physics": s["period"] / s["wait_s"] if s["wait_s"] else None,
+        "round_trip_p50_s": s["latency_p50"],
+        "round_trip_p99_s": s["latency_p99"],
+        "runtime_compute_p99_s": s["runtime_compute_p99_s"],
+    }
+
+
+def _realtime(
+    folder: pathlib.Path,
+    store: pathlib.Path,
+    controller: str,
+    seconds: float,
+    emulator_args: tuple[str, ...],
+    runtime_args: tuple[str, ...],
+) -> dict:
+    s = run_loop(folder, store, controller, ("--mode", "realtime", *emulator_args), runtime_args, seconds)
+    periods = max(s["period"], 1.0)
+    return {
+        "periods": s["period"],
+        "wall_s": s["wall_s"],
+        "periods_per_s": s["period"] / s["wall_s"],
+        "missed_fraction": s["misses"] / periods,
+        "late_commands": s["late"],
+        "overrun_fraction": s["overruns"] / periods,
+        "physics_share": s["physics_s"] / s["wall_s"],
+        "latency_p50_s": s["latency_p50"],
+        "latency_p99_s": s["latency_p99"],
+        "runtime_compute_p99_s": s["runtime_compute_p99_s"],
+        "safe_entries": s["safe_entries"],
+    }
+
+
+def main(quick: bool = False) -> dict:
+    """Run every measurement, print a table, return the numbers."""
+    lockstep_s, realtime_s = LOCKSTEP_S[quick], REALTIME_S[quick]
+    with tempfile.TemporaryDirectory(prefix="bench-loop-") as tmp:
+        scratch = pathlib.Path(tmp)
+        store, controller = _controller(scratch)
+        # The numbers depend on what else the two cores run: the load average goes with them.
+        results: dict = {
+            "controller": controller,
+            "load_average_before": os.getloadavg(),
+            "lockstep": {},
+            "realtime": {},
+        }
+        for truth in (True, False):
+            name = "with truth" if truth else "without truth"
+            results["lockstep"][name] = _lockstep(
+                scratch / f"lockstep-{truth}", store, controller, lockstep_s, truth
+            )
+            print(f"lockstep {name}: {json.dumps(results['lockstep'][name])}", flush=True)
+        for index, (name, (emulator_args, runtime_args)) in enumerate(VARIANTS.items()):
+            results["realtime"][name] = _realtime(
+                scratch / f"realtime-{index}", store, controller, realtime_s, emulator_args, runtime_args
+            )
+            print(f"realtime {name}: {json.dumps(results['realtime'][name])}", flush=True)
+    results["load_average_after"] = os.getloadavg()
+    best = max(r["periods_per_s"] for r in results["lockstep"].values())
+    rt = results["realtime"]
+    results["targets"] = {
+        "lockstep_rate": {"target": TARGET_LOCKSTEP_RATE, "best": best, "met": best >= TARGET_LOCKSTEP_RATE},
+        "realtime_missed_fraction": {
+            "target": TARGET_MISS_FRACTION,
+            "best": min(v["missed_fraction"] for v in rt.values()),
+        },
+        "realtime_p99_s": {
+            "target": TARGET_P99_S,
+            "best": min(v["latency_p99_s"] or float("inf") for v in rt.values()),
+        },
+    }
+    for key in ("realtime_missed_fraction", "realtime_p99_s"):
+        results["targets"][key]["met"] = results["targets"][key]["best"] <= results["targets"][key]["target"]
+    _print_table(results)
+    return results
+
+
+def _us(value: float | None) -> str:
+    return "-" if value is None else f"{value * 1e6:.0f}"
+
+
+def _print_table(results: dict) -> None:
+    print(
+        f"\ncontroller {results['controller']}, load average before/after "
+        f"{results['load_average_before'][0]:.1f}/{results['load_average_after'][0]:.1f} "
+        f"on {os.cpu_count()} CPUs"
+    )
+    print(
+        f"{'lockstep':<34} {'periods/s':>10} {'w/o physics':>12} {'physics':>8} "
+        f"{'rt p50 µs':>10} {'rt p99 µs':>10}"
+    )
+    for name, r in results["lockstep"].items():
+        print(
+            f"{name:<34} {r['periods_per_s']:>10.0f} {r['periods_per_s_without_physics'] or 0:>12.0f} "
+            f"{r['physics_share']:>8.0%} {_us(r['round_trip_p50_s']):>10} {_us(r['round_trip_p99_s']):>10}"
+        )
+    print(
+        f"\n{'realtime, T_s = 0.5 ms':<34} {'periods/s':>10} {'missed':>8} {'overrun':>8} {'p50 µs':>8} "
+        f"{'p99 µs':>8} {'rt p99 µs':>10}"
+    )
+    for name, r in results["realtime"].items():
+        print(
+            f"{name:<34} {r['periods_per_s']:>10.0f} {r['missed_fraction']:>8.2%} "
+            f"{r['overrun_fraction']:>8.1%} "
+            f"{_us(r['latency_p50_s']):>8} {_us(r['latency_p99_s']):>8} {_us(r['runtime_compute_p99_s']):>10}"
+        )
+    print()
+    for key, t in results["targets"].items():
+        print(f"{key}: best {t['best']:.4g} against {t['target']:.4g}: {'met' if t['met'] else 'MISSED'}")
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="short runs: a smoke test")
+    main(quick=parser.parse_args().quick)
