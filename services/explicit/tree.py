@@ -32,6 +32,9 @@ _SCORE_CHUNK = 4_000_000
 #: Points descended together by locate_batch: blocks of this size stay in cache; on EMPSC N_p = 8
 #: 32768 gave 3.1 Mpoints/s against 2.9 for 8192 and 3.0 for 131072 (one core).
 _BATCH_CHUNK = 32_768
+#: Deepest tree compiled into nested if/else source (Python's parser allows 100 indentation levels);
+#: deeper trees are descended by a loop over the node tuples.
+_MAX_NESTED_DEPTH = 90
 #: Candidate planes scored exactly at a node; more are first ranked by a cheap proxy (see _score).
 #: On EMPSC N_p = 8 (247 laws) 200 found the same tree as scoring all (depth 18, 5588 nodes), 48 a
 #: deeper one (19, 5846) in 25 % less build time.
@@ -97,7 +100,7 @@ class SearchTree:
                 strict=True,
             )
         )
-        self._locate = _compile_locate(self.ntheta, self._nodes, self.root)
+        self._locate = _compile_locate(self)
         self._children = np.stack([self.left, self.right], axis=1)
 
     @property
@@ -214,10 +217,47 @@ def _generated(source: str, namespace: dict) -> Callable:
     return namespace["f"]
 
 
-def _compile_locate(ntheta: int, nodes: tuple, root: int) -> Callable[[Sequence[float]], int]:
-    coords, _, _ = _unrolled(ntheta)
-    source = f"def f(theta):\n    {coords}, = theta\n" + _descent(ntheta, root) + "    return -node - 1\n"
-    return _generated(source, {"nodes": nodes})
+def _affine(coefficients: Sequence[float], constant: float | None = None) -> str:
+    """``c + a_0 * t0 + …`` with the numbers as exact literals and the zero terms left out."""
+    terms = [] if constant is None else [repr(float(constant))]
+    terms += [f"{float(a)!r} * t{j}" for j, a in enumerate(coefficients) if a != 0.0]
+    return " + ".join(terms) or "0.0"
+
+
+def _branches(tree: SearchTree, leaf_source: Callable[[int], str]) -> str | None:
+    """The tree as nested ``if aᵀθ <= c: … else: …`` source over t0 … t(nθ−1), the numbers as literals
+    and the zero coefficients left out (most EMPSC planes have 4 or 5 of 6); ``leaf_source(j)`` is
+    the statement at the leaf of law j. None when the tree is too deep to nest.
+
+    Against the table-driven loop this removes the per-node tuple indexing and unpacking: on EMPSC
+    N_p = 8 (depth 18) it took a look-up from 1.9 to 1.3 µs, and a look-up with the F test and the
+    law from 4.1 to 2.8 µs (one core of a loaded machine).
+    """
+    if tree.depth > _MAX_NESTED_DEPTH:
+        return None
+    lines: list[str] = []
+    stack: list[tuple[int | None, int]] = [(tree.root, 1)]
+    while stack:
+        node, indent = stack.pop()
+        pad = "    " * indent
+        if node is None:
+            lines.append(pad + "else:")
+        elif node < 0:
+            lines.append(pad + leaf_source(-node - 1))
+        else:
+            lines.append(f"{pad}if {_affine(tree.normal[node].tolist())} <= {float(tree.offset[node])!r}:")
+            stack += [(int(tree.right[node]), indent + 1), (None, indent), (int(tree.left[node]), indent + 1)]
+    return "\n".join(lines) + "\n"
+
+
+def _compile_locate(tree: SearchTree) -> Callable[[Sequence[float]], int]:
+    coords, _, _ = _unrolled(tree.ntheta)
+    head = f"def f(theta):\n    {coords}, = theta\n"
+    nested = _branches(tree, lambda law: f"return {law}")
+    if nested is not None:
+        return _generated(head + nested, {})
+    return _generated(head + _descent(tree.ntheta, tree.root) + "    return -node - 1\n",
+                      {"nodes": tree._nodes})
 
 
 # ----------------------------------------------------------------------------------------------------
@@ -686,10 +726,19 @@ def point_evaluator(
     outside = (
         f"    if node == {_leaf(tree.outside)}:\n        return None\n" if tree.outside is not None else ""
     )
+    def leaf_source(law: int) -> str:
+        if law == tree.outside:
+            return "return None"
+        return "return [" + ", ".join(_affine(K[law, i].tolist(), k[law, i]) for i in range(K.shape[1])) + "]"
+
+    nested = _branches(tree, leaf_source)
+    head = "def f(theta):\n" f"    {coords}, = theta\n" + box
+    if nested is not None:
+        rows = [f"{_affine(row[:ntheta])} <= {row[ntheta]!r}" for row in feasible]
+        general = f"    if not ({' and '.join(rows)}):\n        return None\n" if rows else ""
+        return _generated(head + general + nested, {})
     source = (
-        "def f(theta):\n"
-        f"    {coords}, = theta\n"
-        + box
+        head
         + f"    for {names}, c in feasible:\n"
         f"        if not {dot} <= c:\n"
         "            return None\n"

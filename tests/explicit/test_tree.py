@@ -366,3 +366,19 @@ def test_tree_that_tests_the_feasible_set(seed: int) -> None:
     copy = SearchTree.from_dict(json.loads(json.dumps(tree.to_dict())))
     assert copy.outside == tree.outside
     np.testing.assert_array_equal(copy.locate_batch(box), found)
+
+
+def test_deep_trees_fall_back_to_the_node_loop(monkeypatch) -> None:
+    """Trees deeper than the nesting limit of generated source are descended by a loop; same answers."""
+    import services.explicit.tree as tree_module
+
+    partition = voronoi(40, 3, seed=4, n_laws=10)
+    nested = partition.tree()
+    monkeypatch.setattr(tree_module, "_MAX_NESTED_DEPTH", 2)
+    looped = SearchTree.from_dict(nested.to_dict())
+    points, expected = interior_points(partition, 3000, seed=18)
+    np.testing.assert_array_equal([looped.locate(p) for p in points.tolist()], expected)
+    evaluate = partition.evaluator(looped)
+    values = np.array([evaluate(p) for p in points.tolist()])
+    np.testing.assert_allclose(values, partition.reference(points, expected), rtol=1e-12, atol=1e-12)
+    assert evaluate((partition.hi + 1.0).tolist()) is None
