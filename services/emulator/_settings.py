@@ -9,7 +9,7 @@ SAFE_AFTER_PERIODS = 2
 #: Lockstep: how long (wall clock, s) the emulator waits for the command of a period before it counts
 #: the period as missed. Long enough for a loaded machine, short enough that a dead runtime is noticed
 #: within SAFE_AFTER_PERIODS of these.
-LOCKSTEP_COMMAND_TIMEOUT_S = 0.5
+LOCKSTEP_COMMAND_TIMEOUT_S = 5.0
 #: At start, how long the emulator waits for the runtime's liveliness token (s).
 START_TIMEOUT_S = 60.0
 #: After the runtime's token is seen, time for the subscriptions of the other peers (the logger) to

@@ -57,6 +57,10 @@ VARIANTS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
 }
 
 
+#: The quick run (a smoke test inside the test suite) tries only these, to stay short.
+QUICK_VARIANTS = ("baseline (callback, sleep pacing)", "all of them")
+
+
 def _controller(scratch: pathlib.Path) -> tuple[pathlib.Path, str]:
     try:
         loaded = load_from_store(DEFAULT_STORE, ControllerRef.parse(SHIPPED))
@@ -185,13 +189,14 @@ def main(quick: bool = False) -> dict:
             "lockstep": {},
             "realtime": {},
         }
-        for truth in (True, False):
+        for truth in (True,) if quick else (True, False):
             name = "with truth" if truth else "without truth"
             results["lockstep"][name] = _lockstep(
                 scratch / f"lockstep-{truth}", store, controller, lockstep_s, truth
             )
             print(f"lockstep {name}: {json.dumps(results['lockstep'][name])}", flush=True)
-        for index, (name, (emulator_args, runtime_args)) in enumerate(VARIANTS.items()):
+        variants = {k: v for k, v in VARIANTS.items() if not quick or k in QUICK_VARIANTS}
+        for index, (name, (emulator_args, runtime_args)) in enumerate(variants.items()):
             results["realtime"][name] = _realtime(
                 scratch / f"realtime-{index}", store, controller, realtime_s, emulator_args, runtime_args
             )
