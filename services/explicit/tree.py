@@ -5,8 +5,9 @@ Every leaf holds one applied law  u = K_j θ + k_j.  The hyperplanes are facet h
 regions, chosen at each node so that the distinct laws split as evenly as possible, which keeps the
 depth near log2(number of laws) rather than log2(number of regions).
 
-The tree only locates: a θ outside the feasible set still reaches a leaf. :func:`point_evaluator` adds
-the feasible-set test and the affine laws for the single-point fast path behind ``law(theta)``.
+The tree locates; unless built with ``feasible_set`` (then θ outside F reaches a leaf "outside"), a θ
+outside the feasible set still reaches some law's leaf. :func:`point_evaluator` adds the feasible-set
+test and the affine laws for the single-point fast path behind ``law(theta)``.
 """
 
 from __future__ import annotations
@@ -210,8 +211,8 @@ def _generated(source: str, namespace: dict) -> Callable:
     """Compile the source of one function ``f`` over the given globals and return it.
 
     The single-point path is what a controller runs once per sampling period; a generic loop
-    (``sum(map(mul, a, θ))`` per node) costs about three times as much at nθ = 6 as the unrolled
-    expression over local variables.
+    (``sum(map(mul, a, θ))`` per node) cost about twice as much at nθ = 6 (9.1 against 4.7 µs on a
+    depth-9 grid tree) as the dot product written out over local variables.
     """
     exec(compile(source, "<explicit law>", "exec"), namespace)
     return namespace["f"]
