@@ -96,28 +96,71 @@ def ppopt_job(problem: dict, points: np.ndarray, algorithm: str = PPOPT_ALGORITH
             "values": values}
 
 
+#: The law of the last ``ours`` job, kept in the worker for ``ours_tree``.
+_LAST: dict[str, Any] = {}
+
+
+def _partition_values(law: Any, points: np.ndarray) -> np.ndarray:
+    """z*(θ) (applied outputs) by brute-force point location over ``law.regions``: no search tree.
+
+    A point outside the law's feasible set, or in no region (within 1e-7 scaled), gets NaN.
+    """
+    from services.explicit._settings import MEMBERSHIP_TOL
+
+    outputs = list(law.outputs)
+    values = np.full((len(points), len(outputs)), np.nan)
+    if not len(points):
+        return values
+    inside = np.all(points @ law.A_F.T <= law.b_F + MEMBERSHIP_TOL, axis=1)
+    d = 0.5 * (np.asarray(law.problem.theta_max) - np.asarray(law.problem.theta_min))
+    todo = inside.copy()
+    for region in law.regions:
+        if not todo.any():
+            break
+        norms = np.linalg.norm(region.A_r * d, axis=1)
+        hit = todo & np.all((points @ region.A_r.T - region.b_r) / norms <= 1e-7, axis=1)
+        if hit.any():
+            values[hit] = points[hit] @ region.K[outputs].T + region.k[outputs]
+            todo &= ~hit
+    return values
+
+
 def ours_job(problem: dict, points: np.ndarray, time_limit: float, outputs: Sequence[int] | None = None,
              max_regions: int = 100_000, centres: int = 0) -> dict:
-    """``services.explicit.solve`` timed, then ``law.evaluate`` at ``points`` (and, with ``centres`` > 0,
-    at up to that many region Chebyshev centres, returned as ``centre_points``/``centre_values``)."""
+    """``services.explicit.solve`` timed (the partition), then its regions evaluated at ``points`` by
+    brute-force location (and, with ``centres`` > 0, at up to that many region Chebyshev centres,
+    returned as ``centre_points``/``centre_values``). The search tree is left to :func:`ours_tree_job`."""
     from services.explicit import SolverSettings, solve
 
     mpqp = problem_from_dict(problem)
     settings = SolverSettings(max_regions=max_regions, time_limit=time_limit)
+    _LAST.clear()
     start = time.perf_counter()
     law = solve(mpqp, outputs=outputs, settings=settings)
     seconds = time.perf_counter() - start
-    result = {"regions": law.n_regions, "laws": law.n_laws, "depth": law.depth, "seconds": seconds,
-              "values": law.evaluate(np.asarray(points, dtype=float).reshape(-1, mpqp.ntheta))}
+    _LAST["law"] = law
+    points = np.asarray(points, dtype=float).reshape(-1, mpqp.ntheta)
+    result = {"regions": law.n_regions, "laws": law.n_laws, "seconds": seconds,
+              "values": _partition_values(law, points)}
     if centres:
         chosen = law.regions[:: max(1, len(law.regions) // centres)][:centres]
         cpoints = np.array([r.center for r in chosen]).reshape(-1, mpqp.ntheta)
         result["centre_points"] = cpoints
-        result["centre_values"] = law.evaluate(cpoints)
+        result["centre_values"] = _partition_values(law, cpoints)
     return result
 
 
-JOBS: dict[str, Callable[..., dict]] = {"ppopt": ppopt_job, "ours": ours_job}
+def ours_tree_job(points: np.ndarray) -> dict:
+    """Build the search tree of the last ``ours`` law (timed), then ``law.evaluate`` at ``points``."""
+    law = _LAST["law"]
+    start = time.perf_counter()
+    depth = law.depth
+    seconds = time.perf_counter() - start
+    values = law.evaluate(np.asarray(points, dtype=float).reshape(-1, law.problem.ntheta))
+    return {"depth": depth, "tree_seconds": seconds, "values": values}
+
+
+JOBS: dict[str, Callable[..., dict]] = {"ppopt": ppopt_job, "ours": ours_job, "ours_tree": ours_tree_job}
 
 
 def _worker_main(conn: Any) -> None:  # pragma: no cover - runs in the child

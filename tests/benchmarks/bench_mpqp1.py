@@ -45,7 +45,10 @@ FULL_POINTS = 200
 QUICK_PROBLEMS = (39, 20, 3)
 QUICK_LIMIT = 30.0
 QUICK_POINTS = 30
-COLUMNS = ("problem", "nz", "m", "ntheta", "regions", "laws", "depth", "seconds", "max_err", "mismatch",
+#: Hard limit on building the search tree of one law (s), on top of the solve's limit.
+TREE_LIMIT = 30.0
+COLUMNS = ("problem", "nz", "m", "ntheta", "regions", "laws", "seconds", "depth", "tree_seconds",
+           "tree_wrong", "max_err", "mismatch",
            "pp_regions", "pp_seconds", "pp_max_err", "pp_mismatch", "same_regions", "oracle_failures",
            "notes")
 
@@ -87,18 +90,28 @@ def run(problems: list, limit: float, n_points: int, which: tuple[str, ...], see
                 if "error" in res:
                     row["error"] = res["error"]
                 else:
-                    row.update(regions=res["regions"], laws=res["laws"], depth=res["depth"],
-                               seconds=res["seconds"])
+                    row.update(regions=res["regions"], laws=res["laws"], seconds=res["seconds"])
                     chk = check_against_piqp(p, points, res["values"])
                     cchk = check_against_piqp(p, res["centre_points"], res["centre_values"])
                     row.update(max_err=max(chk["max_err"], cchk["max_err"]),
                                mismatch=chk["mismatch"] + cchk["mismatch"])
                     row["oracle_failures"] = (row.get("oracle_failures", 0) + chk["oracle_failures"]
                                               + cchk["oracle_failures"])
+                    tree = workers["ours"].run("ours_tree", TREE_LIMIT, points=points)
+                    if "error" in tree:
+                        row["tree_error"] = tree["error"]
+                    else:
+                        row.update(depth=tree["depth"], tree_seconds=tree["tree_seconds"])
+                        # The tree must locate exactly what the partition locates.
+                        same = np.isnan(tree["values"]) == np.isnan(res["values"])
+                        close = np.isclose(tree["values"], res["values"], rtol=1e-9, atol=1e-9)
+                        row["tree_wrong"] = int(np.sum(~np.all(same & (close | np.isnan(res["values"])),
+                                                               axis=1)))
             if row.get("regions") is not None and row.get("pp_regions") is not None:
                 row["same_regions"] = "yes" if row["regions"] == row["pp_regions"] else "NO"
             notes = [f"{who}: {row[key].split(':')[0]}"
-                     for who, key in (("ours", "error"), ("ppopt", "pp_error")) if key in row]
+                     for who, key in (("ours", "error"), ("tree", "tree_error"), ("ppopt", "pp_error"))
+                     if key in row]
             row["notes"] = "; ".join(notes)
             rows.append(row)
             if partial is not None:
@@ -124,6 +137,9 @@ def summarise(rows: list[dict], limit: float, which: tuple[str, ...],
             ours_within_100s=sum(r["seconds"] <= 100.0 for r in done),
             ours_max_err=max([r["max_err"] for r in done], default=None),
             ours_mismatch=sum(r["mismatch"] for r in done),
+            ours_tree_total_s=sum(r.get("tree_seconds", 0.0) for r in done),
+            ours_tree_failed=[f"{r['problem']}: {r['tree_error']}" for r in rows if "tree_error" in r],
+            ours_tree_wrong_points=sum(r.get("tree_wrong", 0) for r in done),
             ours_failed=[f"{r['problem']}: {r['error']}" for r in rows if "error" in r],
         )
     if "ppopt" in which:
