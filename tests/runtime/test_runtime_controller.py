@@ -19,6 +19,7 @@ from services.runtime.artefacts import (
     ArtefactUnavailable,
     ControllerRef,
     load_from_store,
+    load_over_http,
     load_over_zenoh,
     serve_artefacts,
 )
@@ -129,3 +130,20 @@ def test_artefact_over_zenoh_is_verified_like_the_store(loop_store) -> None:
                 load_over_zenoh(client, ControllerRef("loop-test", "99"))
         finally:
             queryable.undeclare()
+
+
+def test_artefact_over_http_from_the_synthesis_service(loop_store, tmp_path) -> None:
+    from tests.synthesis.server import Server
+
+    store, labels = loop_store
+    server = Server(store=store, log=tmp_path / "synthesis.log")
+    try:
+        server.start()
+        fetched = load_over_http(server.url, ControllerRef.parse(labels[0]))
+        local = load_from_store(store, ControllerRef.parse(labels[0]))
+        assert fetched.files == local.files and fetched.manifest == local.manifest
+        assert build_controller(fetched).label == labels[0]
+        with pytest.raises(ArtefactUnavailable, match="HTTP 404"):
+            load_over_http(server.url, ControllerRef("loop-test", "99"))
+    finally:
+        server.stop()
