@@ -76,11 +76,13 @@ TARGETS = {"TRF": -39.0, "THD": -28.0, "load_dip": -50.0}
 OVERSHOOT_TOL_RPM = 1.0
 #: Controllers compared with PI in the improvement tables.
 CHALLENGERS = ("empsc", "online-mpc", "mpc-eso")
-#: A run is limited by the drive when its mean i_q_ref lies beyond this share of ±i_q_max, one-sided
-#: (the controller asks for full current, on average, in one direction), or when its steady speed misses
-#: the reference by more than the 2 % settling band. A controller that sits at the limits this share of
-#: the time, in both directions, is in a limit cycle of its own instead.
+#: A run is limited by the drive when i_q_ref sits at ±i_q_max for more than LIMITED_SHARE of its window
+#: with a mean beyond LIMITED_SHARE·i_q_max, one-sided (the controller asks for full current, on
+#: average, in one direction), or when its steady speed misses the reference by more than the 2 %
+#: settling band. A run at the limits for more than CYCLE_SHARE of its window that is not one-sided is
+#: a controller saturating in a limit cycle of its own.
 LIMITED_SHARE = 0.5
+CYCLE_SHARE = 0.1
 LIMITED_SPEED_ERROR = SETTLING_BAND
 VOLTAGE_LIMIT_MARGIN = 0.5
 
@@ -313,11 +315,12 @@ def limit_lines(results: dict[tuple[str, str, float], dict]) -> list[str]:
             for c, r in runs.items():
                 if r.get(ref_key) is None:
                     continue
-                one_sided = abs(r[ref_key]) >= LIMITED_SHARE * PAPER_A.i_q_max
+                one_sided = (r[clamped_key] > LIMITED_SHARE * 100.0
+                             and abs(r[ref_key]) >= LIMITED_SHARE * PAPER_A.i_q_max)
                 off_speed = test == "table5" and abs(r[speed_key] / v - 1.0) > LIMITED_SPEED_ERROR
                 if one_sided or off_speed:
                     drive[c] = r
-                elif r[clamped_key] > LIMITED_SHARE * 100.0:
+                elif r[clamped_key] > CYCLE_SHARE * 100.0:
                     cycle[c] = r
             if drive:
                 lines.append(_limit_note(f"{test} {v:g} rpm", v, drive, keys))
