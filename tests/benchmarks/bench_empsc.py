@@ -8,7 +8,9 @@ z = [u_c, U_0 … U_{N_p−1}]); our law applies ``APPLIED_OUTPUTS`` = [u_c, U_0
 distinct applied laws and ``regions`` the critical regions of the full optimiser, which is also what
 ppopt counts. Each solver runs in its own worker (``tests.benchmarks.TimedWorker``), timed inside it;
 ppopt is killed at its limit, and its time is then at least that limit, so the ratio is a lower bound
-(marked ``>``). Our applied outputs are checked against piqp at random σ of the box.
+(marked ``>``). ``seconds`` is our partition (what ppopt computes too); the search tree over it is
+built next, timed apart (``tree_seconds``), and checked to locate every point as the partition does.
+Our applied outputs are checked against piqp at random σ of the box.
 
 Writes ``out/bench/empsc.{csv,md,json}``. Target (issue 2 §5): N_p = 8 under 1 s, ≥ 50× faster than ppopt.
 """
@@ -40,8 +42,9 @@ FULL_POINTS = 300
 QUICK_POINTS = 30
 TARGET_SECONDS = 1.0
 TARGET_RATIO = 50.0
-COLUMNS = ("N_p", "nz", "m", "regions", "laws", "depth", "seconds", "max_err", "mismatch",
-           "pp_regions", "pp_seconds", "ratio", "same_regions")
+TREE_LIMIT = 300.0
+COLUMNS = ("N_p", "nz", "m", "regions", "laws", "seconds", "depth", "tree_seconds", "tree_wrong", "max_err",
+           "mismatch", "pp_regions", "pp_seconds", "ratio", "same_regions")
 
 
 def _warmup(name: str, limit: float) -> tuple[str, dict, float]:
@@ -89,10 +92,18 @@ def main(quick: bool = False, *, horizons: tuple[int, ...] | None = None, limit:
                 if "error" in res:
                     row["error"] = res["error"]
                 else:
-                    row.update(regions=res["regions"], laws=res["laws"], depth=res["depth"],
-                               seconds=res["seconds"])
+                    row.update(regions=res["regions"], laws=res["laws"], seconds=res["seconds"])
                     row.update({k: v for k, v in check_against_piqp(problem, points, res["values"], outputs)
                                 .items() if k in ("max_err", "mismatch")})
+                    tree = workers["ours"].run("ours_tree", TREE_LIMIT, points=points)
+                    if "error" in tree:
+                        row["tree_error"] = tree["error"]
+                    else:
+                        row.update(depth=tree["depth"], tree_seconds=tree["tree_seconds"])
+                        same = np.isnan(tree["values"]) == np.isnan(res["values"])
+                        close = np.isclose(tree["values"], res["values"], rtol=1e-9, atol=1e-9)
+                        row["tree_wrong"] = int(np.sum(~np.all(same & (close | np.isnan(res["values"])),
+                                                               axis=1)))
             if "ppopt" in workers:
                 res = workers["ppopt"].run("ppopt", ppopt_limit, problem=data, points=np.zeros((0, 6)),
                                            algorithm=algorithm)
@@ -120,6 +131,7 @@ def main(quick: bool = False, *, horizons: tuple[int, ...] | None = None, limit:
                "largest_N_p": last["N_p"], "largest_seconds": last.get("seconds"),
                "largest_ratio": last.get("ratio"),
                "errors": [f"N_p={r['N_p']}: {r['error']}" for r in rows if "error" in r],
+               "tree_errors": [f"N_p={r['N_p']}: {r['tree_error']}" for r in rows if "tree_error" in r],
                "ppopt_errors": [f"N_p={r['N_p']}: {r['pp_error']}" for r in rows if "pp_error" in r]}
     if last["N_p"] == 8:
         secs, ratio = last.get("seconds"), last.get("ratio")
