@@ -108,5 +108,5 @@ def _bench(args: argparse.Namespace) -> int:
     from services.reports.bench import DEFAULT_WORKERS, run_bench
 
     outcome = run_bench(quick=args.quick, workers=args.workers or DEFAULT_WORKERS, out=args.out)
-    print(json.dumps({"wrote": [str(p) for p in outcome["files"]]}))
-    return 0
+    print(json.dumps({"wrote": [str(p) for p in outcome["files"]], "failed_runs": len(outcome["failures"])}))
+    return 1 if outcome["failures"] else 0

@@ -353,12 +353,19 @@ def run_bench(quick: bool = False, workers: int = DEFAULT_WORKERS,
     bar = ProgressBar(f"bench pmsm ({len(jobs)} runs, {workers} workers)", total)
     results: dict[tuple[str, str, float], dict] = {}
     raw = []
+    failures: list[str] = []
     done = 0.0
     with ProcessPoolExecutor(max_workers=workers) as pool:
         futures = {pool.submit(run_job, j): j for j in jobs}
         for future in as_completed(futures):
             job = futures[future]
-            outcome = future.result()
+            try:
+                outcome = future.result()
+            except Exception as error:  # one failed run is reported in the tables, not fatal to the rest
+                failures.append(f"- {job.test} {job.controller} {job.scenario.speed_rpm:g} rpm: "
+                                f"{type(error).__name__}: {str(error).splitlines()[0] if str(error) else ''}")
+                done += job.scenario.duration
+                continue
             raw.append(outcome)
             results[(job.test, job.controller, job.scenario.speed_rpm)] = outcome["metrics"]
             done += job.scenario.duration
@@ -383,6 +390,8 @@ def run_bench(quick: bool = False, workers: int = DEFAULT_WORKERS,
     none = "No run reached the drive's current or voltage limit, and none saturated in a limit cycle."
     sections.append(("Where physics says no: the drive's limits (and saturating controllers), measured",
                      "\n".join(limits) or none, []))
+    if failures:
+        sections.append(("Runs that failed (their cells are '-')", "\n".join(failures), []))
     oracle = oracle_lines(results)
     if oracle:
         sections.append(("Oracle: explicit law vs online piqp on every period", "\n".join(oracle), []))
@@ -402,7 +411,8 @@ def run_bench(quick: bool = False, workers: int = DEFAULT_WORKERS,
         name = "table5-quick" if quick else "table5"
         (out / f"{name}.md").write_text(text)
         (out / f"{name}.json").write_text(json.dumps(
-            {"runs": [json_safe(r) for r in raw], "wall_s": wall, "quick": quick}, indent=2))
+            {"runs": [json_safe(r) for r in raw], "failures": failures, "wall_s": wall, "quick": quick},
+            indent=2))
         files = [out / f"{name}.md", out / f"{name}.json"]
-    return {"results": results, "markdown": text, "files": files, "wall_s": wall}
+    return {"results": results, "markdown": text, "files": files, "wall_s": wall, "failures": failures}
 

@@ -15,7 +15,8 @@ def main(quick: bool = False) -> dict:
     """Run the bench, print its tables and return the metrics of every run, keyed "test/controller/rpm"."""
     outcome = run_bench(quick=quick, workers=DEFAULT_WORKERS)
     runs = {f"{test}/{controller}/{rpm:g}": m for (test, controller, rpm), m in outcome["results"].items()}
-    return {"runs": runs, "wall_s": outcome["wall_s"], "files": [str(p) for p in outcome["files"]]}
+    return {"runs": runs, "failures": outcome["failures"], "wall_s": outcome["wall_s"],
+            "files": [str(p) for p in outcome["files"]]}
 
 
 if __name__ == "__main__":

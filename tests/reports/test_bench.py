@@ -78,3 +78,15 @@ def test_step_notes_name_the_runs_the_current_limit_settles() -> None:
                ("table5", "empsc", 2000.0): _metrics(settling=0.30, full_current_s=0.10)}
     (note,) = bench.step_notes(results)
     assert note.startswith("pi:") and "0.216 s" in note and "0.223 s" in note
+
+
+def test_a_failing_run_is_reported_and_the_rest_go_on(tmp_path: pathlib.Path,
+                                                      monkeypatch: pytest.MonkeyPatch) -> None:
+    jobs = [bench.Job("table5", "no-such-controller", bench.QUICK_SCENARIO),
+            bench.Job("table5", "pi", bench.QUICK_SCENARIO)]
+    monkeypatch.setattr(bench, "jobs_for", lambda quick: jobs)
+    outcome = run_bench(quick=True, workers=1, out=tmp_path)
+    assert list(outcome["results"]) == [("table5", "pi", bench.QUICK_SCENARIO.speed_rpm)]
+    (failure,) = outcome["failures"]
+    assert "no-such-controller" in failure and "ValueError" in failure
+    assert "Runs that failed" in (tmp_path / "table5-quick.md").read_text()
