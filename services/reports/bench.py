@@ -375,7 +375,9 @@ def run_bench(quick: bool = False, workers: int = DEFAULT_WORKERS,
         ("Table 5: steady state (ours beside paper A's)", table5(results),
          ["SR: pk-pk of the measured (FOAW) speed over the steady window, the true-speed pk-pk in brackets. "
           "TRF: pk-pk of the generated torque / 0.0955 Nm. THD: true phase-a current, orders 2–40.",
-          "paper MPC-ILC is not implemented here; our mpc-eso is a different MPC baseline beside it."]),
+          "paper MPC-ILC is not implemented here; our mpc-eso is a different MPC baseline beside it.",
+          "THD divides by the fundamental of the phase current (its row): unloaded, that is only the "
+          "friction current F·ω/K_t, so a few mA of ripple current make a large THD at low speed."]),
         ("Change against PI (negative is better)", improvement_table(results), []),
         ("Step from standstill to 2000 rpm", step_table(results), step_notes(results)),
         ("Load 0.1 Nm from 7 s to 9 s at 2000 rpm", load_table(results),
