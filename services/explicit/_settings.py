@@ -64,3 +64,6 @@ C_FLOAT_MEMBERSHIP_TOL = 1e-5
 #: Distance (scaled units) within which a vertex of a leaf's pieces makes a row of F relevant to the
 #: leaf; generous on purpose, since testing a row too many is harmless and one too few is not.
 TREE_FEASIBLE_ROW_TOL = 1e-6
+#: Chebyshev radius (scaled units) up to which a set claimed by regions of several laws is taken for
+#: the solver's rounding of a shared facet, and located to one of them; a larger one is an error.
+TREE_OVERLAP_RADIUS = 1e-4

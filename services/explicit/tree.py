@@ -23,6 +23,7 @@ from ._settings import (
     TREE_CLIP_LP_DEPTH,
     TREE_EDGE_RANK_TOL,
     TREE_FEASIBLE_ROW_TOL,
+    TREE_OVERLAP_RADIUS,
     TREE_PLANE_TOL,
     TREE_VERTEX_TOL,
 )
@@ -549,16 +550,16 @@ def build_tree(
         facet = np.count_nonzero(on_row, axis=0) >= ntheta
         planes = np.unique(plane_of_row[bounds[r]:bounds[r + 1]][facet])
         pieces.append(_Piece(r, int(law_of_region[r]), A, b, vertices, tight, planes))
-    # Only a facet between regions of different laws can be worth a test: wherever two laws meet in
-    # a cell they meet across such a facet, and it has pieces on both of its sides. Facets on the
-    # boundary of F and between regions of one law are dropped, which shrinks the scoring work.
+    # Wherever two laws meet in a cell they meet across a facet shared by regions of the two laws,
+    # and it has pieces on both of its sides; so those facets are scored first, and the others (on
+    # the boundary of F, between regions of one law) only where none of them splits the cell, which
+    # happens when the solver's two copies of a shared facet differ in the last digits.
     plane_laws: dict[int, set[int]] = {}
     for piece in pieces:
         for plane in piece.planes.tolist():
             plane_laws.setdefault(plane, set()).add(piece.law)
-    separating = {plane for plane, laws in plane_laws.items() if len(laws) > 1}
-    for piece in pieces:
-        piece.planes = np.array([p for p in piece.planes.tolist() if p in separating], dtype=np.int64)
+    separating = np.zeros(normals.shape[0], dtype=bool)
+    separating[[plane for plane, laws in plane_laws.items() if len(laws) > 1]] = True
 
     node_normal: list[np.ndarray] = []
     node_offset: list[float] = []
@@ -602,17 +603,27 @@ def build_tree(
         node_pieces, used, slot, side, level = stack.pop()
         node_pieces.sort(key=lambda p: p.law)
         laws = {p.law for p in node_pieces}
-        if len(laws) == 1:
-            depth = max(depth, level + leaf(node_pieces, laws.pop(), slot, side))
-        else:
+        plane = -1
+        if len(laws) > 1:
             candidates = np.setdiff1d(np.unique(np.concatenate([p.planes for p in node_pieces])),
                                       np.fromiter(used, dtype=np.int64))
-            plane = _score(node_pieces, candidates, normals, offsets)
+            plane = _score(node_pieces, candidates[separating[candidates]], normals, offsets)
             if plane < 0:
-                raise ValueError(
-                    "no facet hyperplane separates the regions of laws "
-                    f"{sorted(laws)} in one cell; the regions overlap or are not a partition"
-                )
+                plane = _score(node_pieces, candidates[~separating[candidates]], normals, offsets)
+            if plane < 0:
+                # No facet splits the cell, so every piece lies inside every other: they are one
+                # polytope, claimed by several laws. A thin one is the overlap of two regions whose
+                # shared facet the solver computed twice, slightly differently; there the laws agree
+                # to that accuracy, as the optimiser is continuous, and either serves.
+                _, radius = chebyshev(node_pieces[0].A, node_pieces[0].b)
+                if radius > TREE_OVERLAP_RADIUS:
+                    raise ValueError(
+                        f"regions of laws {sorted(laws)} overlap in a set of Chebyshev radius "
+                        f"{radius:.2g} (scaled units); the regions do not form a partition"
+                    )
+        if plane < 0:
+            depth = max(depth, level + leaf(node_pieces, min(laws), slot, side))
+        else:
             split = _split(node_pieces, plane, normals, offsets)
             if not split.left or not split.right:
                 # Only slivers crossed the plane: the cell does not really split, so retry without it.

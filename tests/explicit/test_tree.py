@@ -259,6 +259,18 @@ def test_overlapping_regions_are_refused() -> None:
         build_tree([A, A2], [b, b2], np.array([0, 1]), 2)
 
 
+def test_thin_overlap_of_a_shared_facet_is_tolerated() -> None:
+    """Two regions whose copies of the shared facet x = 1 differ by ~1e-6 (a tilted lens of overlap)."""
+    A_left, b_left = box_rows(np.zeros(2), np.array([1.0, 1.0]))
+    A_right, b_right = box_rows(np.array([0.0, 0.0]), np.array([2.0, 1.0]))
+    A_right[2], b_right[2] = [-1.0, 1e-6], -(1.0 - 1e-6)
+    tree = build_tree([A_left, A_right], [b_left, b_right], np.array([0, 1]), 2)
+    rng = np.random.default_rng(19)
+    points = rng.uniform([0.0, 0.0], [2.0, 1.0], (5000, 2))
+    points = points[np.abs(points[:, 0] - 1.0) > 1e-5]
+    np.testing.assert_array_equal(tree.locate_batch(points), (points[:, 0] > 1.0).astype(int))
+
+
 def test_empty_region_is_refused() -> None:
     A, b = box_rows(np.zeros(2), np.ones(2))
     with pytest.raises(ValueError, match="empty interior"):
