@@ -136,6 +136,14 @@ def facets_by_duality(A: np.ndarray, b: np.ndarray, center: np.ndarray) -> list[
         slack = b - A @ point
         slack[i] = np.inf
         found.append(Facet(int(i), point, float(slack.min())))
+    # qhull decides "vertex of the dual hull" to its own precision; a dual point it calls interior whose
+    # row still cuts off a primal vertex is a (small) facet after all, and dropping it would enlarge
+    # the region into its neighbours. Such rows are settled by the exact LP test.
+    others = np.setdiff1d(np.arange(n_rows), hull.vertices)
+    if others.size:
+        cutting = others[np.max(vertices @ A[others].T - b[others], axis=0) > REDUNDANCY_TOL]
+        if cutting.size:
+            found.extend(facets(A, b, cutting))
     return found
 
 

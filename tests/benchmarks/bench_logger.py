@@ -155,7 +155,28 @@ def _children_cpu() -> float:
     return usage.ru_utime + usage.ru_stime
 
 
-def main(argv: list[str] | None = None) -> int:
+def run(count: int, rate: float | None = None) -> dict:
+    """Codec, writer and live-path results for ``count`` messages, with the target verdict."""
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = pathlib.Path(tmp)
+        results = {"codec_per_message": bench_codec(min(count, CODEC_MESSAGES)),
+                   "writer": bench_writer(folder, count), "zenoh": bench_zenoh(folder, count, rate)}
+    print(json.dumps(results, indent=2))
+    zenoh_result = results["zenoh"]
+    # The target is the live path; the writer alone is the logger's share of that cost.
+    results["meets_target"] = (zenoh_result["missing"] == 0 and zenoh_result["gaps_seen_by_logger"] == 0
+                               and zenoh_result["record_rate"] >= TARGET_RATE)
+    print(f"logger: {'meets' if results['meets_target'] else 'misses'} the target of {TARGET_RATE} "
+          "messages/s without a gap")
+    return results
+
+
+def main(quick: bool = False) -> dict:
+    """The run_all / smoke-test convention."""
+    return run(QUICK_MESSAGES if quick else FULL_MESSAGES)
+
+
+def cli(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
@@ -165,18 +186,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="pace the publisher at this many messages/s (default: as fast as it can)")
     args = parser.parse_args(argv)
     count = args.messages or (QUICK_MESSAGES if args.quick else FULL_MESSAGES)
-    with tempfile.TemporaryDirectory() as tmp:
-        folder = pathlib.Path(tmp)
-        results = {"codec_per_message": bench_codec(min(count, CODEC_MESSAGES)),
-                   "writer": bench_writer(folder, count), "zenoh": bench_zenoh(folder, count, args.rate)}
-    print(json.dumps(results, indent=2))
-    zenoh_result = results["zenoh"]
-    # The target is the live path; the writer alone is the logger's share of that cost.
-    ok = (zenoh_result["missing"] == 0 and zenoh_result["gaps_seen_by_logger"] == 0
-          and zenoh_result["record_rate"] >= TARGET_RATE)
-    print(f"logger: {'meets' if ok else 'misses'} the target of {TARGET_RATE} messages/s without a gap")
-    return 0 if ok or args.quick else 1
+    results = run(count, args.rate)
+    return 0 if results["meets_target"] or args.quick else 1
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(cli())
