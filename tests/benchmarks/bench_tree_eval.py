@@ -13,7 +13,10 @@ uniform in the parameter box, kept where the law is defined (σ ∈ F). Rows:
 
 The comparison with online QP solvers (daqp, piqp) is ``bench_online_eval``.
 
-Times are per point, the best of ``REPEATS`` runs. Writes ``out/bench/tree_eval.{csv,md}``.
+Times are CPU time of the process (Python's process_time, C's CLOCK_PROCESS_CPUTIME_ID) per point, the
+best of ``REPEATS`` runs, so that other load on the machine does not count; run it with
+OMP_NUM_THREADS=1 so that numpy's batch work stays on one thread. Writes
+``out/bench/tree_eval.{csv,md}``.
 Targets (issue 2 §5): batch ≥ 1e6 points/s, C < 100 ns per point.
 """
 
@@ -70,12 +73,12 @@ int main(int argc, char **argv)
         theta[i] = (NAME_float) x;
     }
     for (r = 0; r < reps; ++r) {
-        clock_gettime(CLOCK_MONOTONIC, &t0);
+        clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t0);
         for (i = 0; i < n; ++i) {
             failed += NAME_evaluate(theta + i * NAME_N_THETA, out);
             sum += out[0];
         }
-        clock_gettime(CLOCK_MONOTONIC, &t1);
+        clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t1);
         x = ((t1.tv_sec - t0.tv_sec) * 1e9 + (t1.tv_nsec - t0.tv_nsec)) / (double) n;
         if (x < best) {
             best = x;
@@ -92,12 +95,12 @@ int main(int argc, char **argv)
 
 
 def _best_per_point(run, count: int) -> float:
-    """Best of REPEATS wall-clock runs of ``run()``, in seconds per point."""
+    """Best of REPEATS runs of ``run()`` in CPU seconds of this process, per point."""
     best = np.inf
     for _ in range(REPEATS):
-        started = time.perf_counter()
+        started = time.process_time()
         run()
-        best = min(best, time.perf_counter() - started)
+        best = min(best, time.process_time() - started)
     return best / count
 
 
