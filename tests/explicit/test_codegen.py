@@ -20,6 +20,7 @@ from tests.explicit.test_tree import (
     box_points_clear_of_F,
     feasible_tree,
     interior_points,
+    saturated_1d,
     saturated_2d,
     solved_partition,
     voronoi,
@@ -102,6 +103,7 @@ def outside_points(partition: Partition, n: int, seed: int) -> np.ndarray:
 
 
 CASES = {
+    "saturated-1d": saturated_1d,
     "saturated-2d": saturated_2d,
     "grid-3d-shared": lambda: box_grid((4, 3, 5), 7, seed=2, n_out=2),
     "voronoi-2d": lambda: voronoi(40, 2, seed=3),
