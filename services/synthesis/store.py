@@ -166,7 +166,8 @@ class ArtefactStore:
             if not _VERSION.fullmatch(version):
                 raise NotFoundError(f"invalid version {version!r}: use a positive integer or 'latest'")
             version = int(version)
-        if version not in self.versions(name):
+        # One stat, not a listing: a version exists once its folder holds a manifest (rename is atomic).
+        if version < 1 or not (self._folder(name, version) / MANIFEST_FILE).is_file():
             raise NotFoundError(f"controller {name!r} has no version {version}")
         return version
 
