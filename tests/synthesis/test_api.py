@@ -185,3 +185,20 @@ def test_progress_events_and_healthz_during_a_compile(server):
         assert progress == sorted(progress) and progress[-1] > 0
         manifest = client.get(events[-1]["links"]["artefact"]).json()
         assert events[-1]["progress"] == manifest["n_regions"]
+
+
+def test_a_tampered_version_is_refused_over_http(server):
+    with server.client() as client:
+        request = {**TINY, "name": "tampered"}
+        job = _compile(client, request)
+        base = f"/v1/controllers/tampered/versions/{job['version']}"
+        assert client.get(base).status_code == 200  # verified and cached by the service
+        source = server.store / "tampered" / str(job["version"]) / "controller.c"
+        source.write_text(source.read_text().replace("return", "return 1 +", 1))
+        for url in (base, base + "/files/controller.c", base + "/files/manifest.json"):
+            reply = client.get(url)
+            if url.endswith("manifest.json"):
+                assert reply.status_code == 200  # the manifest itself is intact
+                continue
+            assert reply.status_code == 409, (url, reply.text)
+            assert "controller.c does not match its sha256" in reply.json()["detail"]
