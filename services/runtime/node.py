@@ -301,7 +301,10 @@ class RuntimeNode:
         finally:
             token.undeclare()
             queryable.undeclare()
-            subscriber.undeclare()
+            if worker is None:
+                subscriber.undeclare()
+            # else the worker is blocked in recv(), which holds the subscriber (undeclaring it raises
+            # "Already borrowed"): it is a daemon thread, and closing the session ends it
             self._state, self._reason = "stopped", "stopped by signal"
             final = self._publish_status()
             self.report(
