@@ -127,9 +127,11 @@ def mpqps(draw) -> tuple[MPQP, list[str]]:
 def _describe(problem: MPQP) -> str:
     """The problem's data, printed so that a failing example can be rebuilt outside hypothesis."""
     with np.printoptions(precision=17, floatmode="unique", threshold=10_000, linewidth=200):
+        names = ["H", "f", "F", "A", "b", "B", "theta_min", "theta_max"]
+        if problem.A_theta.shape[0]:
+            names += ["A_theta", "b_theta"]
         return "MPQP(" + ", ".join(f"{n}=np.array({np.asarray(getattr(problem, n)).tolist()!r})"
-                                   for n in ("H", "f", "F", "A", "b", "B", "theta_min", "theta_max",
-                                             "A_theta", "b_theta")) + ")"
+                                   for n in names) + ")"
 
 
 def _points(problem: MPQP, rng: np.random.Generator, count: int, spread: float = 1.0) -> np.ndarray:
