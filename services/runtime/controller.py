@@ -192,6 +192,9 @@ def build_controller(loaded: LoadedArtefact) -> RuntimeController:
     params = _parameters(runtime)
     law = ExplicitLaw.from_dict(json.loads(loaded.files[runtime.get("law", "law.json")]))
     controller = SaturatingEMPSC(law, params, params.harmonics)
+    # The law builds its point evaluator on first use (most of a second for the paper's law): do it
+    # now, before the node declares itself ready, not in the first control period (or during a swap).
+    law(0.5 * (law.problem.theta_min + law.problem.theta_max))
     limits = MeasurementLimits(
         omega_max=SPEED_LIMIT_FACTOR * float(law.problem.theta_max[SIGMA_X_INDEX]),
         current_max=CURRENT_LIMIT_FACTOR * params.i_q_max,
