@@ -148,14 +148,19 @@ class ExplicitLaw:
 
     # -- evaluation ----------------------------------------------------------------------------
     def __call__(self, theta: Sequence[float] | np.ndarray) -> np.ndarray | None:
-        """The applied law at θ, or None when θ lies outside the feasible set 𝓕 (or is not finite)."""
-        point = theta.tolist() if isinstance(theta, np.ndarray) else [float(t) for t in theta]
-        if len(point) != self.problem.ntheta:
-            raise ValueError(f"theta must have {self.problem.ntheta} entries, got {len(point)}")
+        """The applied law at θ, or None when θ lies outside the feasible set 𝓕 (or is not finite).
+
+        This is the per-period path of a controller: θ goes to the generated evaluator as a list of
+        floats with no other conversion, and a wrong length is reported by the evaluator's unpacking.
+        """
+        point = theta.tolist() if isinstance(theta, np.ndarray) else theta
         if self._point is None:
             self._point = point_evaluator(self.tree, self.laws_K, self.laws_k, self.A_F,
                                           self.b_F + MEMBERSHIP_TOL)
-        out = self._point(point)
+        try:
+            out = self._point(point)
+        except ValueError:
+            raise ValueError(f"theta must have {self.problem.ntheta} entries, got {len(point)}") from None
         return None if out is None else np.array(out)
 
     def evaluate(self, thetas: np.ndarray) -> np.ndarray:
