@@ -146,6 +146,12 @@ def _scaled_slack(region, theta: np.ndarray, d: np.ndarray) -> float:
     return float(np.max((region.A_r @ theta - region.b_r) / norms))
 
 
+def _scaled_slack_many(region, thetas: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """:func:`_scaled_slack` at each row of ``thetas``."""
+    norms = np.linalg.norm(region.A_r * d, axis=1)
+    return np.max((thetas @ region.A_r.T - region.b_r) / norms, axis=1)
+
+
 @given(mpqps())
 @PROPERTY_SETTINGS
 def test_law_equals_piqp_at_random_parameters(case):
@@ -232,7 +238,7 @@ def test_points_fall_in_exactly_one_region(case):
         assert _scaled_slack(region, region.center, d) < 0, "a region's centre is not inside it"
     rng = np.random.default_rng(3)
     thetas = _points(problem, rng, 150)
-    slack = np.array([[_scaled_slack(r, t, d) for r in law.regions] for t in thetas])
+    slack = np.column_stack([_scaled_slack_many(r, thetas, d) for r in law.regions])
     strictly_inside = np.sum(slack < -STRICT, axis=1)
     worst = int(np.argmax(strictly_inside))
     sets = [law.regions[i].active_set for i in np.flatnonzero(slack[worst] < -STRICT)]
@@ -240,9 +246,7 @@ def test_points_fall_in_exactly_one_region(case):
         f"{kinds}: θ={thetas[worst].tolist()} lies strictly inside regions with active sets {sets}\n"
         f"{_describe(problem)}")
     for theta, row in zip(thetas, slack, strict=True):
-        if solve_qp(problem, theta, ORACLE) is None:
-            continue
-        if row.min() > INSIDE_TOL:
+        if row.min() > INSIDE_TOL and solve_qp(problem, theta, ORACLE) is not None:
             margin = feasibility_margin(problem, theta)
             assert margin <= BOUNDARY_BAND, f"{kinds}: feasible θ={theta} (margin {margin:.2e}) in no region"
     if law.n_regions <= 12:
