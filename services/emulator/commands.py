@@ -8,7 +8,7 @@ from services.bus import add_zenoh_arguments, config_from_args, open_session, va
 from services.emulator._settings import LOCKSTEP_COMMAND_TIMEOUT_S, SAFE_AFTER_PERIODS, START_TIMEOUT_S
 from services.emulator.node import NO_RUNTIME, EmulatorNode, EmulatorOptions
 from services.plants import LoadProfile, PMSMDrive
-from services.runtime.process import pin_to_cpu, printer, stop_on_signals
+from services.runtime.process import pin_to_cpu, printer, stop_on_signals, tune_interpreter
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -69,6 +69,7 @@ def register_serve(serve_subparsers: argparse._SubParsersAction) -> None:
 
 
 def _serve_pmsm(args: argparse.Namespace) -> int:
+    tune_interpreter()
     if args.cpu is not None:
         pin_to_cpu(args.cpu)
     stop = stop_on_signals()

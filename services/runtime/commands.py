@@ -15,7 +15,7 @@ from services.runtime._settings import DEFAULT_SPEED_RPM, SWAP_TIMEOUT_S
 from services.runtime.artefacts import ArtefactUnavailable, ControllerRef, load_artefact, serve_artefacts
 from services.runtime.controller import RuntimeController, UnsupportedArtefact, build_controller
 from services.runtime.node import RuntimeNode, RuntimeOptions, SpeedReference, swap_key
-from services.runtime.process import pin_to_cpu, printer, stop_on_signals
+from services.runtime.process import pin_to_cpu, printer, stop_on_signals, tune_interpreter
 from services.synthesis._settings import DEFAULT_STORE
 
 #: Environment variable holding the synthesis service's bearer token, when reads need one.
@@ -84,6 +84,7 @@ def _loader(args: argparse.Namespace, session: zenoh.Session):  # type: ignore[n
 
 
 def _serve_runtime(args: argparse.Namespace) -> int:
+    tune_interpreter()
     report = printer()
     if args.cpu is not None:
         pin_to_cpu(args.cpu)

@@ -23,6 +23,19 @@ REPO_ROOT = pathlib.Path(__file__).resolve().parents[2]
 STOP_GRACE_S = 10.0
 #: Polling interval of waits on a child's output (s).
 POLL_S = 0.02
+#: Python hands its GIL to a waiting thread only every switch interval (5 ms by default), so a Zenoh
+#: callback arriving while the main thread computes may wait that long. A node takes another interval
+#: (s) from this variable; measured with tests/benchmarks/bench_loop.py, 0.1 ms made no difference
+#: that stood out of the noise, so the default stays the interpreter's.
+ENV_SWITCH_INTERVAL = "EMPC_GIL_SWITCH_INTERVAL_S"
+
+
+def tune_interpreter() -> float:
+    """Apply ``$EMPC_GIL_SWITCH_INTERVAL_S`` if set; returns the switch interval in force (s)."""
+    interval = os.environ.get(ENV_SWITCH_INTERVAL)
+    if interval:
+        sys.setswitchinterval(float(interval))
+    return sys.getswitchinterval()
 
 
 def stop_on_signals() -> threading.Event:
@@ -57,14 +70,16 @@ class Children:
         self.children: dict[str, subprocess.Popen] = {}
         log_dir.mkdir(parents=True, exist_ok=True)
 
-    def start(self, name: str, module: str, *args: str) -> subprocess.Popen:
+    def start(
+        self, name: str, module: str, *args: str, env: dict[str, str] | None = None
+    ) -> subprocess.Popen:
         """``python -m module ARGS`` with stdout and stderr in ``log_dir/<name>.log``."""
         log = self.log(name)
         with log.open("wb") as stream:
             child = subprocess.Popen(
                 [sys.executable, "-m", module, *args],
                 cwd=REPO_ROOT,
-                env={**os.environ, "PYTHONPATH": str(REPO_ROOT)},
+                env={**os.environ, "PYTHONPATH": str(REPO_ROOT), **(env or {})},
                 stdout=stream,
                 stderr=subprocess.STDOUT,
                 start_new_session=True,

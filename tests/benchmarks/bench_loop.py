@@ -28,7 +28,7 @@ import tempfile
 import time
 
 from services.runtime.artefacts import ArtefactUnavailable, ControllerRef, load_from_store
-from services.runtime.process import Children, free_port
+from services.runtime.process import ENV_SWITCH_INTERVAL, Children, free_port
 from services.synthesis._settings import DEFAULT_STORE
 from tests.integration.loop import compile_store
 
@@ -42,23 +42,25 @@ DRIVE = "bench"
 #: Bounds of the waits (s).
 READY_TIMEOUT_S = 120.0
 RUN_TIMEOUT_S = 900.0
-#: name -> (emulator options, runtime options). Two cores here: the emulator on CPU 0, the runtime on 1.
-VARIANTS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
-    "baseline (callback, sleep pacing)": ((), ()),
-    "express publishers": (("--express",), ("--express",)),
-    "busy-wait pacing": (("--busy-wait",), ()),
-    "channel handler (runtime)": ((), ("--handler", "channel")),
-    "channel handler (emulator, polled)": (("--handler", "channel"), ()),
-    "cpu affinity": (("--cpu", "0"), ("--cpu", "1")),
+#: name -> (emulator options, runtime options, environment of both). Two cores here: the emulator on
+#: CPU 0, the runtime on CPU 1. The last variant shortens Python's GIL switch interval from 5 ms to
+#: 0.1 ms in both nodes.
+VARIANTS: dict[str, tuple[tuple[str, ...], tuple[str, ...], dict[str, str]]] = {
+    "baseline (callback, sleep pacing)": ((), (), {}),
+    "express publishers": (("--express",), ("--express",), {}),
+    "busy-wait pacing": (("--busy-wait",), (), {}),
+    "channel handler (runtime)": ((), ("--handler", "channel"), {}),
+    "channel handler (emulator, polled)": (("--handler", "channel"), (), {}),
+    "cpu affinity": (("--cpu", "0"), ("--cpu", "1"), {}),
     "all of them": (
         ("--express", "--busy-wait", "--cpu", "0"),
         ("--express", "--handler", "channel", "--cpu", "1"),
+        {},
     ),
+    "GIL switch interval 0.1 ms": ((), (), {ENV_SWITCH_INTERVAL: "0.0001"}),
 }
-
-
 #: The quick run (a smoke test inside the test suite) tries only these, to stay short.
-QUICK_VARIANTS = ("baseline (callback, sleep pacing)", "all of them")
+QUICK_VARIANTS = ("baseline (callback, sleep pacing)", "GIL switch interval 0.1 ms")
 
 
 def _controller(scratch: pathlib.Path) -> tuple[pathlib.Path, str]:
@@ -89,6 +91,7 @@ def run_loop(
     emulator_args: tuple[str, ...],
     runtime_args: tuple[str, ...],
     wall_limit: float | None,
+    env: dict[str, str] | None = None,
 ) -> dict:
     """One runtime and one emulator process; stops the emulator after ``wall_limit`` s if given."""
     children = Children(folder)
@@ -107,6 +110,7 @@ def run_loop(
             str(store),
             *runtime_args,
             *zenoh_args,
+            env=env,
         )
         children.start(
             "emulator",
@@ -118,6 +122,7 @@ def run_loop(
             DRIVE,
             *emulator_args,
             *zenoh_args,
+            env=env,
         )
         children.wait_for_line("runtime", "ready", READY_TIMEOUT_S)
         children.wait_for_line("emulator", "running", READY_TIMEOUT_S)
@@ -158,8 +163,11 @@ def _realtime(
     seconds: float,
     emulator_args: tuple[str, ...],
     runtime_args: tuple[str, ...],
+    env: dict[str, str],
 ) -> dict:
-    s = run_loop(folder, store, controller, ("--mode", "realtime", *emulator_args), runtime_args, seconds)
+    s = run_loop(
+        folder, store, controller, ("--mode", "realtime", *emulator_args), runtime_args, seconds, env
+    )
     periods = max(s["period"], 1.0)
     return {
         "periods": s["period"],
@@ -196,9 +204,9 @@ def main(quick: bool = False) -> dict:
             )
             print(f"lockstep {name}: {json.dumps(results['lockstep'][name])}", flush=True)
         variants = {k: v for k, v in VARIANTS.items() if not quick or k in QUICK_VARIANTS}
-        for index, (name, (emulator_args, runtime_args)) in enumerate(variants.items()):
+        for index, (name, (emulator_args, runtime_args, env)) in enumerate(variants.items()):
             results["realtime"][name] = _realtime(
-                scratch / f"realtime-{index}", store, controller, realtime_s, emulator_args, runtime_args
+                scratch / f"realtime-{index}", store, controller, realtime_s, emulator_args, runtime_args, env
             )
             print(f"realtime {name}: {json.dumps(results['realtime'][name])}", flush=True)
     results["load_average_after"] = os.getloadavg()
