@@ -125,11 +125,12 @@ def facets_by_duality(A: np.ndarray, b: np.ndarray, center: np.ndarray) -> list[
     vertices = center - hull.equations[:, :-1] / offsets[:, None]
     # Sum, for every dual vertex (row), the primal vertices of the hull facets that contain it.
     n_rows = A.shape[0]
-    sums = np.zeros((n_rows, A.shape[1]))
-    counts = np.zeros(n_rows)
     rows_of = hull.simplices.reshape(-1)
-    np.add.at(sums, rows_of, np.repeat(vertices, hull.simplices.shape[1], axis=0))
-    np.add.at(counts, rows_of, 1.0)
+    repeated = np.repeat(vertices, hull.simplices.shape[1], axis=0)
+    # bincount per coordinate: an order of magnitude faster than np.add.at for this scatter-add.
+    sums = np.stack([np.bincount(rows_of, weights=repeated[:, j], minlength=n_rows)
+                     for j in range(A.shape[1])], axis=1)
+    counts = np.bincount(rows_of, minlength=n_rows).astype(float)
     found: list[Facet] = []
     for i in hull.vertices:
         point = sums[i] / counts[i]
