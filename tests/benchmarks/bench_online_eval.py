@@ -72,6 +72,9 @@ def main(quick: bool = False, *, horizon: int | None = None, n_points: int | Non
     start = time.perf_counter()
     law = solve(problem, outputs=outputs, settings=SolverSettings(time_limit=300.0))
     solve_seconds = time.perf_counter() - start
+    start = time.perf_counter()
+    depth = law.depth  # builds the search tree, so that no timed pass below includes it
+    tree_seconds = time.perf_counter() - start
 
     rng = np.random.default_rng(0)
     sigma = sample_parameter_set(problem, rng, n_points)
@@ -137,8 +140,8 @@ def main(quick: bool = False, *, horizon: int | None = None, n_points: int | Non
 
     fastest_online = min(r["law_speedup"] for r in rows[1:4])
     summary = {
-        "N_p": N_p, "regions": law.n_regions, "laws": law.n_laws, "depth": law.depth,
-        "solve_seconds": solve_seconds, "points": n_points,
+        "N_p": N_p, "regions": law.n_regions, "laws": law.n_laws, "depth": depth,
+        "solve_seconds": solve_seconds, "tree_seconds": tree_seconds, "points": n_points,
         "single_us": 1e6 * t_law / n_points,
         "speedup_vs_fastest_online": fastest_online,
         "target_4x_met": bool(fastest_online >= TARGET_RATIO),
