@@ -10,7 +10,6 @@ import numpy as np
 
 from ._settings import LAW_MERGE_TOL, MEMBERSHIP_TOL
 from .codegen import export_c
-from .plot import plot_partition
 from .problem import MPQP
 from .region import CriticalRegion
 from .tree import SearchTree, build_tree, point_evaluator
@@ -191,6 +190,9 @@ class ExplicitLaw:
     def plot(self, path: str | pathlib.Path, dims: tuple[int, int] = (0, 1),
              fixed: Sequence[float] | None = None, output: int = 0) -> pathlib.Path:
         """PNG of the partition over a 2-D slice of θ and of the applied output over it."""
+        # matplotlib loads only here: a runtime that evaluates the law never pays for it at start-up.
+        from .plot import plot_partition
+
         return plot_partition(
             path,
             [r.A_r for r in self.regions],
