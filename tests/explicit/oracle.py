@@ -24,8 +24,10 @@ import scipy.optimize
 
 #: piqp's absolute and relative stopping tolerances.
 PIQP_EPS = 1e-11
-#: Looser (eps, max_iter) tried in turn when piqp does not reach PIQP_EPS.
-RETRIES = ((1e-9, 5000), (1e-7, 20000))
+#: Looser (eps, max_iter, check_duality_gap) tried in turn when piqp does not reach PIQP_EPS. The
+#: duality-gap test stalls piqp when some rows have huge right-hand sides (MPQP1 has 1e7 "no limit"
+#: rows); the answer is then judged by the KKT residual instead.
+RETRIES = ((1e-9, 5000, True), (1e-7, 20000, True), (1e-9, 5000, False))
 #: Slack (relative to the row scale) under which a row counts as active when polishing and certifying.
 ACTIVE_SLACK = 1e-7
 
@@ -70,11 +72,12 @@ class PiqpOracle:
         self.max_iter = max_iter
 
     @staticmethod
-    def _solver(eps: float, max_iter: int) -> piqp.DenseSolver:
+    def _solver(eps: float, max_iter: int, gap: bool = True) -> piqp.DenseSolver:
         solver = piqp.DenseSolver()
         solver.settings.eps_abs = eps
         solver.settings.eps_rel = eps
         solver.settings.max_iter = max_iter
+        solver.settings.check_duality_gap = gap
         solver.settings.verbose = False
         return solver
 
@@ -87,8 +90,8 @@ class PiqpOracle:
         G = np.asfortranarray(qp.G) if qp.G.shape[0] else None
         h = qp.h if qp.G.shape[0] else None
         name = "PIQP_UNSOLVED"
-        for eps, max_iter in ((self.eps, self.max_iter), *RETRIES):
-            solver = self._solver(eps, max_iter)
+        for eps, max_iter, gap in ((self.eps, self.max_iter, True), *RETRIES):
+            solver = self._solver(eps, max_iter, gap)
             solver.setup(np.asfortranarray(qp.H), qp.q, None, None, G, None, h)
             status = solver.solve()
             name = status.name
