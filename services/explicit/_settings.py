@@ -22,6 +22,8 @@ LICQ_TOL = 1e-10
 FACET_STEP = 1e-5
 #: Slack allowed when testing whether θ lies in a region or in the feasible set (scaled units).
 MEMBERSHIP_TOL = 1e-8
+#: Largest LP slack (relative to the constraint scale) at which a QP still counts as feasible at θ.
+FEASIBILITY_TOL = 1e-9
 #: Smallest eigenvalue of H (relative to the largest) accepted as positive definite.
 PD_TOL = 1e-12
 #: Two affine laws whose coefficients differ by less than this (relative) are one law.

@@ -6,6 +6,7 @@ import numpy as np
 import piqp
 
 from ._lp import linprog
+from ._settings import FEASIBILITY_TOL
 from .problem import MPQP
 
 #: piqp tolerances for point solves; tight, because the active set is read off the solution.
@@ -41,17 +42,20 @@ class PointSolver:
         status = self._solver.solve()
         if status == piqp.PIQP_SOLVED:
             return np.array(self._solver.result.x)
-        if status in (piqp.PIQP_PRIMAL_INFEASIBLE, piqp.PIQP_DUAL_INFEASIBLE):
-            return None
-        # Near the boundary of the feasible set piqp may stop at its iteration limit; an LP decides.
-        return _feasible_point_or_none(p, theta, np.array(self._solver.result.x))
+        # piqp's infeasibility verdicts and its iteration limit both happen near the boundary of the
+        # feasible set, and on badly scaled rows (MPQP1 has right-hand sides of 1e7) a false
+        # "infeasible" would cut the feasible set short. An LP decides; an unsolved z from a feasible QP
+        # is still returned, since the exploration checks every region it builds from it.
+        if is_feasible(p, theta):
+            return np.array(self._solver.result.x)
+        return None
 
 
-def _feasible_point_or_none(p: MPQP, theta: np.ndarray, z: np.ndarray) -> np.ndarray | None:
+def is_feasible(p: MPQP, theta: np.ndarray) -> bool:
+    """Whether some z satisfies A z ≤ b + Bθ, by the LP  min t  s.t.  A z − t ≤ b + Bθ,  t ≥ −1."""
     n = p.nz
-    # min t s.t. A z − t ≤ b + Bθ, t ≥ −1: the QP is feasible iff t* ≤ 0.
-    x = linprog(np.r_[np.zeros(n), 1.0], np.hstack([p.A, -np.ones((p.m, 1))]), p.b + p.B @ theta,
+    rhs = p.b + p.B @ theta
+    x = linprog(np.r_[np.zeros(n), 1.0], np.hstack([p.A, -np.ones((p.m, 1))]), rhs,
                 np.r_[np.full(n, -np.inf), -1.0], np.full(n + 1, np.inf))
-    if x is not None and x[-1] <= 1e-9:
-        return z
-    return None
+    # The slack is relative to the rows' scale: MPQP1's right-hand sides reach 1e7.
+    return x is not None and x[-1] <= FEASIBILITY_TOL * (1.0 + float(np.abs(rhs).max(initial=0.0)))
