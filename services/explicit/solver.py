@@ -247,8 +247,9 @@ class _Explorer:
                 return
             if self._contains(neighbour, point, tol=_TOUCH_TOL):
                 return
-        # The neighbour found at the smallest step does not reach the facet: a sliver thinner than
-        # the step lies between. The coverage pass below finds it from sampled points.
+        # The neighbour found at the smallest step still does not reach the facet: a sliver thinner
+        # than that step lies between. It is found only if another facet or the coverage pass leads
+        # into it; such slivers are why a region count can differ from another solver's.
 
     def _seed(self, s: np.ndarray) -> bool:
         """Start (or restart) the exploration from a point; False when s is infeasible."""
