@@ -34,9 +34,9 @@ from .region import CriticalRegion
 ProgressCallback = Callable[[int, int], None]
 
 #: Steps tried across a facet, in scaled units, shrinking until the neighbour touches the facet.
-_STEPS = (FACET_STEP, FACET_STEP / 10, FACET_STEP / 100)
+_STEPS = (FACET_STEP, FACET_STEP / 10, FACET_STEP / 100, FACET_STEP / 1000)
 #: A neighbour "touches" the facet when the facet point violates none of its rows by more than this.
-_TOUCH_TOL = 1e-6
+_TOUCH_TOL = 1e-8
 #: Random points per parameter dimension in the final coverage pass.
 _COVERAGE_SAMPLES_PER_DIM = 400
 #: Perturbed tries from a point whose identified active set gives a lower-dimensional region.
