@@ -39,6 +39,8 @@ _STEPS = (FACET_STEP, FACET_STEP / 10, FACET_STEP / 100, FACET_STEP / 1000)
 _TOUCH_TOL = 1e-8
 #: Random points per parameter dimension in the final coverage pass.
 _COVERAGE_SAMPLES_PER_DIM = 400
+#: Row × sample entries tested at once in the coverage pass; bounds its memory.
+_COVER_BLOCK_ENTRIES = 4_000_000
 #: Perturbed tries from a point whose identified active set gives a lower-dimensional region.
 _PERTURB_TRIES = 5
 
@@ -284,9 +286,21 @@ class _Explorer:
         samples = self.rng.uniform(-1, 1, (_COVERAGE_SAMPLES_PER_DIM * n, n))
         A_f, b_f = self.feasible_set()
         samples = samples[np.all(samples @ A_f.T <= b_f - MEMBERSHIP_TOL, axis=1)]
-        for s in samples:
+        for s in samples[~self._covered(samples)]:
+            self._check_limits()
             if self._locate(s, tol=0.0) is None and self._seed(s):
                 self._drain()
+
+    def _covered(self, samples: np.ndarray) -> np.ndarray:
+        """For each sample, whether some region found so far contains it (checked in blocks)."""
+        A, b, owner = self.rows.view()
+        starts = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])
+        covered = np.zeros(samples.shape[0], dtype=bool)
+        block = max(1, _COVER_BLOCK_ENTRIES // max(1, b.size))
+        for lo in range(0, samples.shape[0], block):
+            outside = (A @ samples[lo:lo + block].T > b[:, None]).astype(np.int32)
+            covered[lo:lo + block] = np.any(np.add.reduceat(outside, starts, axis=0) == 0, axis=0)
+        return covered
 
     def _initial_point(self) -> np.ndarray:
         """A parameter, as deep inside the feasible set as an LP over (z, s, t) can put it."""
