@@ -108,6 +108,7 @@ class _Explorer:
         self.regions_of_law: dict[bytes, list[int]] = {}
         self.rng = np.random.default_rng(0)
         self._facet_points: dict[int, list[np.ndarray]] = {}
+        self._support_verdicts: dict[tuple[bytes, float], bool] = {}
 
     # -- limits and progress -------------------------------------------------------------------
     def _check_limits(self) -> None:
@@ -321,11 +322,31 @@ class _Explorer:
         return x[n:n + p.ntheta]
 
     def feasible_set(self) -> tuple[np.ndarray, np.ndarray]:
-        """𝓕 = {s : A_𝓕 s ≤ b_𝓕}: the parameter set and the boundary facets found so far, deduplicated."""
+        """𝓕 = {s : A_𝓕 s ≤ b_𝓕}: the parameter set and the boundary facets found so far, deduplicated.
+
+        A facet is recorded as a boundary when the step across it lands where the QP is infeasible,
+        but near a corner of 𝓕 that step can leave 𝓕 through another face. Each candidate is therefore
+        kept only if it supports 𝓕, by the LP  max aᵀs  s.t.  A z − B s ≤ b,  P s ≤ p  ≤  c.
+        """
         A = np.vstack([self.P] + [a[None, :] for a, _ in self.boundary])
         b = np.concatenate([self.p, np.array([c for _, c in self.boundary])])
         keep = polytope.unique_rows(A, b)
-        return A[keep], b[keep]
+        supporting = [i for i in keep if i < self.p.size or self._supports(A[i], b[i])]
+        return A[supporting], b[supporting]
+
+    def _supports(self, a: np.ndarray, c: float) -> bool:
+        key = (a.tobytes(), c)
+        verdict = self._support_verdicts.get(key)
+        if verdict is None:
+            p = self.problem
+            n = p.nz
+            cost = np.r_[np.zeros(n), -a]
+            A_ub = np.vstack([np.hstack([p.A, -p.B]), np.hstack([np.zeros((self.P.shape[0], n)), self.P])])
+            x = linprog(cost, A_ub, np.concatenate([p.b, self.p]), np.full(cost.size, -np.inf),
+                        np.full(cost.size, np.inf))
+            verdict = x is not None and float(a @ x[n:]) <= c + 1e3 * MEMBERSHIP_TOL
+            self._support_verdicts[key] = verdict
+        return verdict
 
 
 def solve(

@@ -123,3 +123,27 @@ def test_bad_problems_rejected_up_front(change: dict, message: str) -> None:
     data.update(change)
     with pytest.raises(InvalidProblemError, match=message):
         MPQP(**data)
+
+
+def test_feasible_set_keeps_only_supporting_facets() -> None:
+    """MPQP1 #12 (rows scaled to 1e7): every parameter that admits a feasible z lies in 𝓕."""
+    import pathlib
+
+    from services.explicit.online import is_feasible
+
+    path = pathlib.Path(__file__).resolve().parents[2].parent / "shared/benchmarks/mpqp1/mpqp1.mat"
+    if not path.exists():
+        pytest.skip(f"benchmark data not found at {path}")
+    from tests.benchmarks.mpqp1 import load_mpqp1
+
+    problem = load_mpqp1()[11]
+    problem = getattr(problem, "problem", problem)
+    law = solve(problem)
+    rng = np.random.default_rng(5)
+    thetas = rng.uniform(problem.theta_min, problem.theta_max, (200, problem.ntheta))
+    feasible = np.array([is_feasible(problem, theta) for theta in thetas])
+    in_F = np.all(thetas @ law.A_F.T <= law.b_F + 1e-8, axis=1)
+    in_region = np.array([law.locate_region(theta) is not None for theta in thetas])
+    assert feasible.sum() > 50
+    np.testing.assert_array_equal(in_F, feasible)
+    np.testing.assert_array_equal(in_region, feasible)
