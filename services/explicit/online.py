@@ -52,10 +52,15 @@ class PointSolver:
 
 
 def is_feasible(p: MPQP, theta: np.ndarray) -> bool:
-    """Whether some z satisfies A z ≤ b + Bθ, by the LP  min t  s.t.  A z − t ≤ b + Bθ,  t ≥ −1."""
+    """Whether some z satisfies A z ≤ b + Bθ, by the LP  min t  s.t.  A z − t ≤ b + Bθ,  t ≥ −1.
+
+    Each row is first divided by the norm of (A_i, b_i + B_iθ), so the slack t is relative to that row
+    alone: MPQP1 mixes rows of order 1 with right-hand sides of 1e7.
+    """
     n = p.nz
     rhs = p.b + p.B @ theta
-    x = linprog(np.r_[np.zeros(n), 1.0], np.hstack([p.A, -np.ones((p.m, 1))]), rhs,
-                np.r_[np.full(n, -np.inf), -1.0], np.full(n + 1, np.inf))
-    # The slack is relative to the rows' scale: MPQP1's right-hand sides reach 1e7.
-    return x is not None and x[-1] <= FEASIBILITY_TOL * (1.0 + float(np.abs(rhs).max(initial=0.0)))
+    scale = np.sqrt(np.sum(p.A**2, axis=1) + rhs**2)
+    scale = np.where(scale > 0, scale, 1.0)
+    x = linprog(np.r_[np.zeros(n), 1.0], np.hstack([p.A / scale[:, None], -np.ones((p.m, 1))]),
+                rhs / scale, np.r_[np.full(n, -np.inf), -1.0], np.full(n + 1, np.inf))
+    return x is not None and x[-1] <= FEASIBILITY_TOL

@@ -26,7 +26,7 @@ from ._settings import FACET_STEP, MEMBERSHIP_TOL, RADIUS_TOL, SolverSettings
 from .active_set import ActiveSetAlgebra, ActiveSetLaw
 from .errors import InfeasibleProblemError, InvalidProblemError, RegionLimitExceeded, TimeLimitExceeded
 from .law import ExplicitLaw
-from .online import PointSolver
+from .online import PointSolver, is_feasible
 from .problem import MPQP
 from .region import CriticalRegion
 
@@ -245,7 +245,8 @@ class _Explorer:
                 return
             neighbour = self._region_at(s, guess)
             if neighbour is None:
-                if self.point_solver(s) is None:
+                # piqp may "solve" a QP that is infeasible by less than its tolerance; the LP decides.
+                if not is_feasible(self.problem, s):
                     self.boundary.append((normal, float(region.b[row])))
                 return
             if self._contains(neighbour, point, tol=_TOUCH_TOL):
