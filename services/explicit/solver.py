@@ -41,6 +41,8 @@ _TOUCH_TOL = 1e-8
 _COVERAGE_SAMPLES_PER_DIM = 400
 #: Row × sample entries tested at once in the coverage pass; bounds its memory.
 _COVER_BLOCK_ENTRIES = 4_000_000
+#: What ``_region_at`` answers for a point where the QP has no feasible z.
+_INFEASIBLE = -1
 #: Perturbed tries from a point whose identified active set gives a lower-dimensional region.
 _PERTURB_TRIES = 5
 
@@ -193,7 +195,8 @@ class _Explorer:
         return number
 
     def _region_at(self, s: np.ndarray, guess: tuple[int, ...] | None) -> int | None:
-        """The region containing s, built if new; None when s is infeasible."""
+        """The region containing s, built if new; ``_INFEASIBLE`` when the point solve (its
+        infeasibility confirmed by an LP) finds no z at s; None when no region could be identified."""
         if guess is not None:
             known = self.region_of_active.get(guess)
             if known is not None and self._contains(known, s):
@@ -211,7 +214,7 @@ class _Explorer:
             point = s if attempt == 0 else s + self.rng.uniform(-1, 1, s.size) * RADIUS_TOL * 10
             z = self.point_solver(point)
             if z is None:
-                return None
+                return _INFEASIBLE
             active = self.algebra.identify(z, point)
             built = self._build(active, interior=point)
             if built is None:
@@ -244,10 +247,12 @@ class _Explorer:
                 self.boundary.append((normal, float(region.b[row])))
                 return
             neighbour = self._region_at(s, guess)
+            # piqp may "solve" a QP that is infeasible by less than its tolerance, leaving no region
+            # to identify: then the LP decides (an infeasible verdict was already LP-confirmed).
+            if neighbour == _INFEASIBLE or (neighbour is None and not is_feasible(self.problem, s)):
+                self.boundary.append((normal, float(region.b[row])))
+                return
             if neighbour is None:
-                # piqp may "solve" a QP that is infeasible by less than its tolerance; the LP decides.
-                if not is_feasible(self.problem, s):
-                    self.boundary.append((normal, float(region.b[row])))
                 return
             if self._contains(neighbour, point, tol=_TOUCH_TOL):
                 return
@@ -257,7 +262,7 @@ class _Explorer:
 
     def _seed(self, s: np.ndarray) -> bool:
         """Start (or restart) the exploration from a point; False when s is infeasible."""
-        return self._region_at(s, None) is not None
+        return self._region_at(s, None) not in (None, _INFEASIBLE)
 
     def run(self) -> list[_Region]:
         start = self._initial_point()
