@@ -17,8 +17,6 @@ START_TIMEOUT_S = 60.0
 START_SETTLE_S = 0.3
 #: Status every this many periods (and at once on every change of state).
 STATUS_EVERY_PERIODS = 500
-#: Latencies kept for the percentiles in the status (most recent ones).
-LATENCY_WINDOW = 1 << 17
 #: Realtime: a period that starts later than this fraction of T_s after its tick is an overrun; the
 #: schedule is then re-anchored at the present instead of trying to catch up.
 OVERRUN_FRACTION = 0.5

@@ -2,8 +2,9 @@
 
 Each control period k it publishes the measurement of the drive at t_k, obtains the command for it,
 advances the drive one period with it (services.plants.PMSMDrive.step) and publishes the truth batch
-of that period. The ordering is services.control.simulation.run_scenario's, so a lockstep session
-reproduces an offline run of the same controller.
+of that period right after the next measurement, so that encoding it overlaps the runtime's work
+instead of delaying the loop. The ordering is services.control.simulation.run_scenario's, so a
+lockstep session reproduces an offline run of the same controller.
 
 - **lockstep**: the period waits for the command answering measurement k (up to a timeout), so the
   run is deterministic and goes as fast as the loop allows;
@@ -22,7 +23,6 @@ import json
 import queue
 import threading
 import time
-from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -42,7 +42,6 @@ from services.bus import (
 )
 from services.emulator._settings import (
     CHANNEL_CAPACITY,
-    LATENCY_WINDOW,
     LOCKSTEP_COMMAND_TIMEOUT_S,
     NODE_NAME,
     OVERRUN_FRACTION,
@@ -55,7 +54,7 @@ from services.emulator._settings import (
     STATUS_EVERY_PERIODS,
 )
 from services.plants import PMSMDrive, TruthBatch
-from services.runtime.process import latency_percentiles
+from services.runtime.process import LatencyHistogram
 
 #: Why a lockstep emulator gives up at start.
 NO_RUNTIME = "no runtime came within the start timeout"
@@ -81,14 +80,15 @@ class EmulatorOptions:
 
 def truth_message(seq: int, batch: TruthBatch) -> Truth:
     """The bus message of one period's truth batch."""
+    # nested lists validate as the tuples of the model; building the tuples here would cost a pass more
     return Truth(
         seq=seq,
         t=batch.t.tolist(),
         theta_e=batch.theta_e.tolist(),
         omega_m=batch.omega_m.tolist(),
         tau_m=batch.tau_m.tolist(),
-        i_abc=[tuple(row) for row in batch.i_abc.tolist()],
-        i_dq=[tuple(row) for row in batch.i_dq.tolist()],
+        i_abc=batch.i_abc.tolist(),
+        i_dq=batch.i_dq.tolist(),
     )
 
 
@@ -120,7 +120,7 @@ class EmulatorNode:
         self.safe_since = -1  # period the current safe state began, −1 when not safe
         self.consecutive_misses = 0
         self._published_at = 0  # perf_counter_ns of the current measurement's publication
-        self.latencies: deque[int] = deque(maxlen=LATENCY_WINDOW)
+        self.latencies = LatencyHistogram()
         self.counts = {
             "commands": 0,
             "misses": 0,
@@ -201,7 +201,7 @@ class EmulatorNode:
     def _answers(self, k: int, received: int, command: Command) -> bool:
         """Whether ``command`` answers measurement k; counts the ones that do not."""
         if command.measurement_seq == k:
-            self.latencies.append(received - self._published_at)
+            self.latencies.add(received - self._published_at)
             return True
         if command.measurement_seq < k:
             self.counts["late"] += 1  # answered a period that is over: ignored, as the spec says
@@ -247,7 +247,7 @@ class EmulatorNode:
 
     # ----------------------------------------------------------------- status
     def status(self) -> Status:
-        p50, p99 = latency_percentiles(self.latencies)
+        p50, p99 = self.latencies.percentiles()
         counters = {
             **{k: float(v) for k, v in self.counts.items()},
             "period": float(self.period),
@@ -332,39 +332,50 @@ class EmulatorNode:
         sample = self.drive.sample
         held = 0.0
         measurement_pub, truth_pub = self._measurement_pub.put, self._truth_pub.put
+        await_command, step = self._await_command, self.drive.step
+        realtime = o.mode == "realtime"
+        truth = None  # the last period's batch, published once the next measurement is out
         k = 0
         while (n is None or k < n) and not stop.is_set():
             self.period = k
-            if o.mode == "realtime":
+            if realtime:
                 tick = self._pace(tick, T_s)
-            m = Measurement(
-                seq=k,
-                t=sample.t,
-                theta_e=sample.theta_e,
-                omega_m=sample.omega_m,
-                i_dq=(sample.i_d, sample.i_q),
+            data = encode(
+                Measurement(
+                    seq=k,
+                    t=sample.t,
+                    theta_e=sample.theta_e,
+                    omega_m=sample.omega_m,
+                    i_dq=(sample.i_d, sample.i_q),
+                )
             )
-            data = encode(m)
-            self._published_at = time.perf_counter_ns()
+            self._published_at = published = time.perf_counter_ns()
             measurement_pub(data)
-            if o.mode == "realtime" or not self._runtime_alive.is_set():
+            if truth is not None:
+                # while the runtime computes: off the loop's critical path
+                truth_pub(encode(truth_message(k - 1, truth)))
+                truth = None
+            if realtime or not self._runtime_alive.is_set():
                 # realtime: one period; lockstep without a runtime: keep the drive moving at about
                 # its own pace (safe state) until a runtime comes back
-                deadline = self._published_at * 1e-9 + T_s
+                deadline = published * 1e-9 + T_s
             else:
-                deadline = self._published_at * 1e-9 + o.command_timeout
-            command = self._await_command(k, deadline)
+                deadline = published * 1e-9 + o.command_timeout
+            command = await_command(k, deadline)
             waited = time.perf_counter_ns()
             held = self._choose_command(command, held)
-            sample, batch = self.drive.step(held)
+            sample, batch = step(held)
             if o.truth:
-                truth_pub(encode(truth_message(k, batch)))
-            # where the wall clock goes: waiting for the loop (bus + runtime) or simulating the drive
-            self._wait_ns += waited - self._published_at
+                truth = batch
+            # where the wall clock goes: waiting for the loop (bus + runtime, the truth of the last
+            # period included) or simulating the drive
+            self._wait_ns += waited - published
             self._physics_ns += time.perf_counter_ns() - waited
             k += 1
             if k % o.status_every == 0:
                 self._publish_status()
+        if truth is not None:
+            truth_pub(encode(truth_message(k - 1, truth)))
         self.period = k
         elapsed = time.perf_counter() - started
         return self._finish("duration reached" if n is not None and k >= n else "stopped by signal", elapsed)

@@ -137,62 +137,63 @@ class PMSMDrive:
 
     def _sample_currents(self, i_abc: tuple[float, float, float], noise: list[float], j: int) -> None:
         """Sample the true phase currents i_abc and the encoder; keep the measured angle and d-q currents."""
-        th = self._x[3]
-        ia_m, ib_m = self.sensors.measure(i_abc[0], i_abc[1], noise[j], noise[j + 1])
-        self._count = self.encoder.count(th / self.params.p)
-        theta_hat = self.encoder.theta_e(self._count)
-        # Clarke with i_c = −i_a − i_b, then Park at the encoder angle
-        i_alpha = ia_m
-        i_beta = (ia_m + 2.0 * ib_m) / _SQRT3
-        c = math.cos(theta_hat)
-        s = math.sin(theta_hat)
-        self._theta_hat = theta_hat
-        self._i_d_hat = i_alpha * c + i_beta * s
-        self._i_q_hat = i_beta * c - i_alpha * s
+        self._count, self._theta_hat, self._i_d_hat, self._i_q_hat = _sample(
+            self.sensors, self.encoder, self.params.p, self._x[3], i_abc[0], i_abc[1], noise[j], noise[j + 1]
+        )
 
     def step(self, i_q_ref: float) -> tuple[SpeedSample, TruthBatch]:
         """Advance one speed period T_s with the q-axis current reference i_q_ref (A).
 
         Returns the measurement at the end of the period and the truth at every current-loop step.
         """
+        # Everything the n_c current-loop steps touch is held in locals: at 20 000 steps per second of
+        # drive time, every attribute look-up and method frame shows in the period's cost.
         cfg = self.config
         n_c = cfg.n_c
-        h = cfg.T_c / cfg.n_sub
+        T_c = cfg.T_c
         n_sub = cfg.n_sub
-        p = self.params.p
-        integrate = self.model.integrate
-        torque = self.model.torque
+        h = T_c / n_sub
+        integrate = self.model._integrate
+        torque = self.model._torque
         loop = self.current_loop.update
         load = self.load
+        sensors, encoder, p = self.sensors, self.encoder, self.params.p
+        sample = _sample
         noise = self._noise(2 * n_c)
         omega_e_hat = p * self._omega_hat
-        t_list, th_list, w_list, tau_list, iabc_list, idq_list = [], [], [], [], [], []
-        for j in range(n_c):
-            u_next = loop(0.0, i_q_ref, self._i_d_hat, self._i_q_hat, self._theta_hat, omega_e_hat)
-            u_alpha, u_beta = self._u_pending
-            self._u_pending = u_next
-            T_L = load(self._t)
-            self._x = integrate(self._x, u_alpha, u_beta, T_L, h, n_sub)
-            self._k += 1
-            self._t = self._k * cfg.T_c
-            i_d, i_q, w, th = self._x
-            i_abc = _phase_currents(i_d, i_q, th)
-            self._sample_currents(i_abc, noise, 2 * j)
-            t_list.append(self._t)
-            th_list.append(th % TWO_PI)
-            w_list.append(w)
-            tau_list.append(torque(i_d, i_q, th))
-            iabc_list.append(i_abc)
-            idq_list.append((i_d, i_q))
-        self._omega_hat = self.foaw.update(self.encoder.theta_m(self._count))
-        self._sample = SpeedSample(self._t, self._theta_hat, self._omega_hat, self._i_d_hat, self._i_q_hat)
+        i_d_hat, i_q_hat, theta_hat = self._i_d_hat, self._i_q_hat, self._theta_hat
+        u_alpha, u_beta = self._u_pending
+        x = self._x
+        k = self._k
+        t = self._t
+        count = self._count
+        rows = []
+        for j in range(0, 2 * n_c, 2):
+            u_next = loop(0.0, i_q_ref, i_d_hat, i_q_hat, theta_hat, omega_e_hat)
+            x = integrate(x, u_alpha, u_beta, load(t), h, n_sub)
+            u_alpha, u_beta = u_next
+            k += 1
+            t = k * T_c
+            i_d, i_q, w, th = x
+            i_a, i_b, i_c = _phase_currents(i_d, i_q, th)
+            count, theta_hat, i_d_hat, i_q_hat = sample(
+                sensors, encoder, p, th, i_a, i_b, noise[j], noise[j + 1]
+            )
+            rows.append((t, th % TWO_PI, w, torque(i_d, i_q, th), i_a, i_b, i_c, i_d, i_q))
+        self._x, self._k, self._t, self._count = x, k, t, count
+        self._u_pending = (u_alpha, u_beta)
+        self._i_d_hat, self._i_q_hat, self._theta_hat = i_d_hat, i_q_hat, theta_hat
+        self._omega_hat = self.foaw.update(self.encoder.theta_m(count))
+        self._sample = SpeedSample(t, theta_hat, self._omega_hat, i_d_hat, i_q_hat)
+        # one array for the period, the fields are views of its columns
+        table = np.array(rows)
         truth = TruthBatch(
-            t=np.array(t_list),
-            theta_e=np.array(th_list),
-            omega_m=np.array(w_list),
-            tau_m=np.array(tau_list),
-            i_abc=np.array(iabc_list),
-            i_dq=np.array(idq_list),
+            t=table[:, 0],
+            theta_e=table[:, 1],
+            omega_m=table[:, 2],
+            tau_m=table[:, 3],
+            i_abc=table[:, 4:7],
+            i_dq=table[:, 7:9],
         )
         return self._sample, truth
 
@@ -205,6 +206,27 @@ class PMSMDrive:
             "seed": self.seed,
             "load": dataclasses.asdict(self.load),
         }
+
+
+def _sample(
+    sensors: CurrentSensors,
+    encoder: Encoder,
+    p: int,
+    theta_e: float,
+    i_a: float,
+    i_b: float,
+    n_a: float,
+    n_b: float,
+) -> tuple[int, float, float, float]:
+    """What the drive samples: (encoder count, θ̂_e, î_d, î_q) from the true θ_e, i_a, i_b and the noise."""
+    ia_m, ib_m = sensors.measure(i_a, i_b, n_a, n_b)
+    count = encoder.count(theta_e / p)
+    theta_hat = encoder.theta_e(count)
+    # Clarke with i_c = −i_a − i_b, then Park at the encoder angle
+    i_beta = (ia_m + 2.0 * ib_m) / _SQRT3
+    c = math.cos(theta_hat)
+    s = math.sin(theta_hat)
+    return count, theta_hat, ia_m * c + i_beta * s, i_beta * c - ia_m * s
 
 
 def _phase_currents(i_d: float, i_q: float, theta_e: float) -> tuple[float, float, float]:

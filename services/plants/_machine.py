@@ -63,7 +63,7 @@ class PMSMModel:
     def __init__(self, params: PMSMParams, ripple: RippleConfig) -> None:
         self.params = params
         self.ripple = ripple
-        self._derivatives, self._torque = _build(params, ripple)
+        self._derivatives, self._torque, self._integrate = _build(params, ripple)
 
     def derivatives(self, x: State, u_alpha: float, u_beta: float, T_L: float) -> State:
         """dx/dt at state x for the stationary-frame voltage (u_α, u_β) (V) and load torque T_L (Nm)."""
@@ -86,26 +86,14 @@ class PMSMModel:
         self, x: State, u_alpha: float, u_beta: float, T_L: float, h: float, n: int
     ) -> State:
         """Advance x by n RK4 steps of h seconds, with constant voltage (u_α, u_β) and load T_L."""
-        f = self._derivatives
-        i_d, i_q, w, th = x
-        h2 = 0.5 * h
-        h6 = h / 6.0
-        for _ in range(n):
-            a1, a2, a3, a4 = f(i_d, i_q, w, th, u_alpha, u_beta, T_L)
-            b1, b2, b3, b4 = f(i_d + h2 * a1, i_q + h2 * a2, w + h2 * a3, th + h2 * a4, u_alpha, u_beta, T_L)
-            c1, c2, c3, c4 = f(i_d + h2 * b1, i_q + h2 * b2, w + h2 * b3, th + h2 * b4, u_alpha, u_beta, T_L)
-            d1, d2, d3, d4 = f(i_d + h * c1, i_q + h * c2, w + h * c3, th + h * c4, u_alpha, u_beta, T_L)
-            i_d += h6 * (a1 + 2.0 * (b1 + c1) + d1)
-            i_q += h6 * (a2 + 2.0 * (b2 + c2) + d2)
-            w += h6 * (a3 + 2.0 * (b3 + c3) + d3)
-            th += h6 * (a4 + 2.0 * (b4 + c4) + d4)
-        return i_d, i_q, w, th
+        return self._integrate(x, u_alpha, u_beta, T_L, h, n)
 
 
 def _build(
     params: PMSMParams, ripple: RippleConfig
-) -> tuple[Callable[..., State], Callable[[float, float, float], float]]:
-    """Closures over plain-float constants: per call they cost far less than numpy on four states."""
+) -> tuple[Callable[..., State], Callable[[float, float, float], float], Callable[..., State]]:
+    """(derivatives, torque, integrate) as closures over plain-float constants: per call they cost far
+    less than numpy on four states, and the drive calls them without a method frame in between."""
     p = float(params.p)
     R = params.R_s
     L_d = params.L_d
@@ -166,4 +154,20 @@ def _build(
         k_d, k_q, T_cog = shape(th)
         return k_T * (k_d * i_d + k_q * i_q) + k_rel * i_d * i_q + T_cog
 
-    return derivatives, torque
+    def integrate(x: State, u_alpha: float, u_beta: float, T_L: float, h: float, n: int) -> State:
+        f = derivatives
+        i_d, i_q, w, th = x
+        h2 = 0.5 * h
+        h6 = h / 6.0
+        for _ in range(n):
+            a1, a2, a3, a4 = f(i_d, i_q, w, th, u_alpha, u_beta, T_L)
+            b1, b2, b3, b4 = f(i_d + h2 * a1, i_q + h2 * a2, w + h2 * a3, th + h2 * a4, u_alpha, u_beta, T_L)
+            c1, c2, c3, c4 = f(i_d + h2 * b1, i_q + h2 * b2, w + h2 * b3, th + h2 * b4, u_alpha, u_beta, T_L)
+            d1, d2, d3, d4 = f(i_d + h * c1, i_q + h * c2, w + h * c3, th + h * c4, u_alpha, u_beta, T_L)
+            i_d += h6 * (a1 + 2.0 * (b1 + c1) + d1)
+            i_q += h6 * (a2 + 2.0 * (b2 + c2) + d2)
+            w += h6 * (a3 + 2.0 * (b3 + c3) + d3)
+            th += h6 * (a4 + 2.0 * (b4 + c4) + d4)
+        return i_d, i_q, w, th
+
+    return derivatives, torque, integrate

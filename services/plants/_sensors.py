@@ -82,14 +82,19 @@ class FOAW:
         # The band test of window n is a bound on its slope s_n = (y − y_n)/n per sample:
         # (y − y_j − d)/j ≤ s_n ≤ (y − y_j + d)/j for every j < n. Carrying the tightest bounds as n
         # grows makes the search O(n_max) instead of O(n_max²).
+        # (Comparisons rather than max()/min(): this loop runs up to n_max times per period.)
         lower = -math.inf
         upper = math.inf
         n_ok = 1
         for n in range(2, self.n_max + 1):
             j = n - 1
             rise = y - hist[j]
-            lower = max(lower, (rise - d) / j)
-            upper = min(upper, (rise + d) / j)
+            bound = (rise - d) / j
+            if bound > lower:
+                lower = bound
+            bound = (rise + d) / j
+            if bound < upper:
+                upper = bound
             slope = (y - hist[n]) / n
             if slope < lower or slope > upper:
                 break

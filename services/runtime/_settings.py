@@ -10,8 +10,11 @@ NODE_NAME = "runtime"
 DEFAULT_SPEED_RPM = 2000.0
 #: How often the node publishes its status when nothing changes (s of wall clock).
 STATUS_PERIOD_S = 0.25
-#: Latencies kept for the percentiles in the status (most recent ones).
-LATENCY_WINDOW = 4096
+#: Latency histograms (services.runtime.process.LatencyHistogram, both nodes): 1 µs bins up to 50 ms,
+#: and the quantiles the statuses report (p50, p99).
+LATENCY_BIN_NS = 1000
+LATENCY_BINS = 50_000
+LATENCY_QUANTILES = (0.5, 0.99)
 #: How long the main thread sleeps between status checks (s).
 TICK_S = 0.05
 

@@ -21,7 +21,6 @@ import math
 import random
 import threading
 import time
-from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -41,10 +40,10 @@ from services.bus import (
 )
 from services.bus.sequence import Arrival
 from services.control.simulation import RAD_S_PER_RPM
-from services.runtime._settings import LATENCY_WINDOW, NODE_NAME, STATUS_PERIOD_S, SWAP_SUFFIX
+from services.runtime._settings import NODE_NAME, STATUS_PERIOD_S, SWAP_SUFFIX
 from services.runtime.artefacts import ControllerRef
 from services.runtime.controller import RuntimeController
-from services.runtime.process import latency_percentiles
+from services.runtime.process import LatencyHistogram
 
 #: Capacity of the FIFO channel of the "channel" handler (measurements waiting for the worker).
 CHANNEL_CAPACITY = 256
@@ -90,7 +89,7 @@ class _Counters:
     undecodable: int = 0
     injected_drops: int = 0
     swaps: int = 0
-    latencies: deque = field(default_factory=lambda: deque(maxlen=LATENCY_WINDOW))
+    latencies: LatencyHistogram = field(default_factory=LatencyHistogram)
 
 
 class RuntimeNode:
@@ -168,7 +167,7 @@ class RuntimeNode:
             self._command_seq += 1
             self._command_pub.put(encode(command))
             self.counts.commands += 1
-            self.counts.latencies.append(time.perf_counter_ns() - started)
+            self.counts.latencies.add(time.perf_counter_ns() - started)
         if answer.reason:
             self._flag(
                 f"measurement {m.seq}: {answer.reason}" + ("; sent a safe command" if answer.safe else "")
@@ -222,7 +221,7 @@ class RuntimeNode:
     def status(self) -> Status:
         """The node's status now."""
         with self._lock:
-            p50, p99 = latency_percentiles(self.counts.latencies)
+            p50, p99 = self.counts.latencies.percentiles()
             seq = self.sequences.summary().get(_MEASUREMENTS, {})
             c = self.counts
             counters = {

@@ -11,11 +11,12 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 
 import numpy as np
 
 from services.bus._settings import LOOPBACK
+from services.runtime._settings import LATENCY_BIN_NS, LATENCY_BINS, LATENCY_QUANTILES
 
 #: Root of the repository (children run from it, with it importable).
 REPO_ROOT = pathlib.Path(__file__).resolve().parents[2]
@@ -143,10 +144,37 @@ def free_port() -> int:
         return sock.getsockname()[1]
 
 
-def latency_percentiles(latencies_ns: Iterable[int]) -> tuple[float | None, float | None]:
-    """(p50, p99) in seconds of latencies given in ns; (None, None) when there are none yet."""
-    values = np.fromiter(latencies_ns, dtype=float) * 1e-9
-    if not values.size:
-        return None, None
-    p50, p99 = np.percentile(values, [50, 99])
-    return float(p50), float(p99)
+class LatencyHistogram:
+    """Latencies of a whole run, counted in bins of ``bin_ns``; the last bin holds every longer one.
+
+    Adding one costs the same at any count, and so do the percentiles (a cumulative sum over the bins),
+    so a node can report them in every status without stalling its loop: sorting the 10⁵ latencies of
+    a window took about 6 ms, a dozen periods at 2 kHz.
+    """
+
+    def __init__(self, bin_ns: int = LATENCY_BIN_NS, n_bins: int = LATENCY_BINS) -> None:
+        self.bin_ns = bin_ns
+        self._last = n_bins - 1
+        self._counts = np.zeros(n_bins, dtype=np.int64)
+        self.count = 0
+        self.max_ns = 0
+
+    def add(self, latency_ns: int) -> None:
+        """Count one latency (ns)."""
+        i = latency_ns // self.bin_ns
+        self._counts[i if i < self._last else self._last] += 1
+        self.count += 1
+        if latency_ns > self.max_ns:
+            self.max_ns = latency_ns
+
+    def percentiles(self) -> tuple[float | None, float | None]:
+        """(p50, p99) in seconds, each the middle of its bin (the largest latency in the last bin);
+        (None, None) before the first latency."""
+        if not self.count:
+            return None, None
+        cumulative = np.cumsum(self._counts)
+        values = []
+        for q in LATENCY_QUANTILES:
+            i = int(np.searchsorted(cumulative, q * self.count))
+            values.append(self.max_ns * 1e-9 if i >= self._last else (i + 0.5) * self.bin_ns * 1e-9)
+        return values[0], values[1]
