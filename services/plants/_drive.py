@@ -11,7 +11,7 @@ import numpy as np
 from services.control.base import SpeedSample
 
 from ._current_loop import CurrentLoop
-from ._machine import PMSMModel
+from ._machine import PMSMModel, integrate, torque
 from ._params import DriveConfig, PMSMParams, RippleConfig
 from ._sensors import FOAW, TWO_PI, CurrentSensors, Encoder
 
@@ -153,8 +153,7 @@ class PMSMDrive:
         T_c = cfg.T_c
         n_sub = cfg.n_sub
         h = T_c / n_sub
-        integrate = self.model._integrate
-        torque = self.model._torque
+        c = self.model.constants
         loop = self.current_loop.update
         load = self.load
         sensors, encoder, p = self.sensors, self.encoder, self.params.p
@@ -170,7 +169,7 @@ class PMSMDrive:
         rows = []
         for j in range(0, 2 * n_c, 2):
             u_next = loop(0.0, i_q_ref, i_d_hat, i_q_hat, theta_hat, omega_e_hat)
-            x = integrate(x, u_alpha, u_beta, load(t), h, n_sub)
+            x = integrate(c, *x, u_alpha, u_beta, load(t), h, n_sub)
             u_alpha, u_beta = u_next
             k += 1
             t = k * T_c
@@ -179,7 +178,7 @@ class PMSMDrive:
             count, theta_hat, i_d_hat, i_q_hat = sample(
                 sensors, encoder, p, th, i_a, i_b, noise[j], noise[j + 1]
             )
-            rows.append((t, th % TWO_PI, w, torque(i_d, i_q, th), i_a, i_b, i_c, i_d, i_q))
+            rows.append((t, th % TWO_PI, w, torque(c, i_d, i_q, th), i_a, i_b, i_c, i_d, i_q))
         self._x, self._k, self._t, self._count = x, k, t, count
         self._u_pending = (u_alpha, u_beta)
         self._i_d_hat, self._i_q_hat, self._theta_hat = i_d_hat, i_q_hat, theta_hat

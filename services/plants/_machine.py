@@ -38,17 +38,28 @@ Integration. Classical RK4 with a fixed sub-step h; the input is constant over a
 is O(h⁴) (tests/plants/test_integrator.py measures the order). At the default h = 25 µs, against
 solve_ivp (DOP853, rtol = 1e-10, atol = 1e-12) over 20 ms at 3000 rpm with every flux and cogging
 harmonic on, the global error is 5e-6 A on the currents and 3e-6 rad/s on the speed.
+
+The model's functions are compiled by numba (cached beside this module), over a vector of constants:
+they run eight times per current-loop step, 80 times per speed period, and as Python bytecode they
+were half the cost of a drive step. The arithmetic is the same operation for operation, so the results
+are those of the bytecode (``NUMBA_DISABLE_JIT=1`` runs that).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+
+import numba
+import numpy as np
 
 from ._params import PMSMParams, RippleConfig
 
 #: A state (i_d, i_q, ω_m, θ_e) as plain floats; the integrator avoids numpy for a four-state system.
 State = tuple[float, float, float, float]
+
+# Indices into the constant vector of :func:`constants`.
+_P, _R, _L_D, _L_Q, _INV_L_D, _INV_L_Q, _INV_J, _F, _PSI_F = range(9)
+_KD_6, _KD_12, _KQ_6, _KQ_12, _T_COG_6, _T_COG_12, _K_T, _K_REL = range(9, 17)
 
 
 class PMSMModel:
@@ -63,22 +74,23 @@ class PMSMModel:
     def __init__(self, params: PMSMParams, ripple: RippleConfig) -> None:
         self.params = params
         self.ripple = ripple
-        self._derivatives, self._torque, self._integrate = _build(params, ripple)
+        #: The constant vector the compiled functions take (:func:`constants`).
+        self.constants = constants(params, ripple)
 
     def derivatives(self, x: State, u_alpha: float, u_beta: float, T_L: float) -> State:
         """dx/dt at state x for the stationary-frame voltage (u_α, u_β) (V) and load torque T_L (Nm)."""
-        return self._derivatives(*x, u_alpha, u_beta, T_L)
+        return derivatives(self.constants, *x, u_alpha, u_beta, T_L)
 
     def torque(self, i_d: float, i_q: float, theta_e: float) -> float:
         """Generated torque τ_m = T_E + T_cog (Nm) at currents i_d, i_q (A) and electrical angle θ_e (rad)."""
-        return self._torque(i_d, i_q, theta_e)
+        return torque(self.constants, i_d, i_q, theta_e)
 
     def back_emf(self, omega_m: float, theta_e: float) -> tuple[float, float]:
         """Rotor-frame back-EMF (e_d, e_q) (V) at speed ω_m (rad/s) and angle θ_e (rad).
 
         It is the voltage the machine needs at zero current and constant speed, read off the model.
         """
-        did, diq, _, _ = self._derivatives(0.0, 0.0, omega_m, theta_e, 0.0, 0.0, 0.0)
+        did, diq, _, _ = derivatives(self.constants, 0.0, 0.0, omega_m, theta_e, 0.0, 0.0, 0.0)
         # with u = 0 and i = 0: L di/dt = −e
         return -self.params.L_d * did, -self.params.L_q * diq
 
@@ -86,88 +98,103 @@ class PMSMModel:
         self, x: State, u_alpha: float, u_beta: float, T_L: float, h: float, n: int
     ) -> State:
         """Advance x by n RK4 steps of h seconds, with constant voltage (u_α, u_β) and load T_L."""
-        return self._integrate(x, u_alpha, u_beta, T_L, h, n)
+        return integrate(self.constants, *x, u_alpha, u_beta, T_L, h, n)
 
 
-def _build(
-    params: PMSMParams, ripple: RippleConfig
-) -> tuple[Callable[..., State], Callable[[float, float, float], float], Callable[..., State]]:
-    """(derivatives, torque, integrate) as closures over plain-float constants: per call they cost far
-    less than numpy on four states, and the drive calls them without a method frame in between."""
+def constants(params: PMSMParams, ripple: RippleConfig) -> np.ndarray:
+    """The model's constants, in the order of the module's index names: what the compiled functions take."""
     p = float(params.p)
-    R = params.R_s
-    L_d = params.L_d
-    L_q = params.L_q
-    inv_L_d = 1.0 / L_d
-    inv_L_q = 1.0 / L_q
-    inv_J = 1.0 / params.J
-    F = params.F
-    psi_f = params.psi_f
     a_6 = ripple.psi_5 + ripple.psi_7
     b_6 = ripple.psi_7 - ripple.psi_5
     a_12 = ripple.psi_11 + ripple.psi_13
     b_12 = ripple.psi_13 - ripple.psi_11
-    kd_6 = 6.0 * a_6 + b_6
-    kd_12 = 12.0 * a_12 + b_12
-    kq_6 = a_6 + 6.0 * b_6
-    kq_12 = a_12 + 12.0 * b_12
-    T_cog_6 = ripple.T_cog_6
-    T_cog_12 = ripple.T_cog_12
-    k_T = 1.5 * p * psi_f
-    k_rel = 1.5 * p * (L_d - L_q)
-    sin = math.sin
-    cos = math.cos
+    values = {
+        _P: p,
+        _R: params.R_s,
+        _L_D: params.L_d,
+        _L_Q: params.L_q,
+        _INV_L_D: 1.0 / params.L_d,
+        _INV_L_Q: 1.0 / params.L_q,
+        _INV_J: 1.0 / params.J,
+        _F: params.F,
+        _PSI_F: params.psi_f,
+        _KD_6: 6.0 * a_6 + b_6,
+        _KD_12: 12.0 * a_12 + b_12,
+        _KQ_6: a_6 + 6.0 * b_6,
+        _KQ_12: a_12 + 12.0 * b_12,
+        _T_COG_6: ripple.T_cog_6,
+        _T_COG_12: ripple.T_cog_12,
+        _K_T: 1.5 * p * params.psi_f,
+        _K_REL: 1.5 * p * (params.L_d - params.L_q),
+    }
+    return np.array([values[i] for i in range(len(values))])
 
-    def shape(th: float) -> tuple[float, float, float]:
-        """(k_d, k_q, T_cog) at θ_e: back-EMF shapes per unit of ω_e ψ_f, and the cogging torque."""
-        s6 = sin(6.0 * th)
-        c6 = cos(6.0 * th)
-        s12 = 2.0 * s6 * c6
-        c12 = c6 * c6 - s6 * s6
-        return (
-            -(kd_6 * s6 + kd_12 * s12),
-            1.0 + kq_6 * c6 + kq_12 * c12,
-            T_cog_6 * s6 + T_cog_12 * s12,
+
+@numba.njit(cache=True)
+def _shape(c: np.ndarray, th: float) -> tuple[float, float, float, float]:
+    """(k_d, k_q, sin 6θ, sin 12θ) at θ_e: the back-EMF shapes per unit of ω_e ψ_f, and the cogging's."""
+    s6 = math.sin(6.0 * th)
+    c6 = math.cos(6.0 * th)
+    s12 = 2.0 * s6 * c6
+    c12 = c6 * c6 - s6 * s6
+    return -(c[_KD_6] * s6 + c[_KD_12] * s12), 1.0 + c[_KQ_6] * c6 + c[_KQ_12] * c12, s6, s12
+
+
+@numba.njit(cache=True)
+def derivatives(
+    c: np.ndarray, i_d: float, i_q: float, w: float, th: float, u_alpha: float, u_beta: float, T_L: float
+) -> State:
+    """dx/dt, with the constants c of :func:`constants` (see :meth:`PMSMModel.derivatives`)."""
+    k_d, k_q, s6, s12 = _shape(c, th)
+    cs = math.cos(th)
+    sn = math.sin(th)
+    w_e = c[_P] * w
+    u_d = u_alpha * cs + u_beta * sn
+    u_q = u_beta * cs - u_alpha * sn
+    did = (u_d - c[_R] * i_d + w_e * (c[_L_Q] * i_q - c[_PSI_F] * k_d)) * c[_INV_L_D]
+    diq = (u_q - c[_R] * i_q - w_e * (c[_L_D] * i_d + c[_PSI_F] * k_q)) * c[_INV_L_Q]
+    tau = (
+        c[_K_T] * (k_d * i_d + k_q * i_q) + c[_K_REL] * i_d * i_q + c[_T_COG_6] * s6 + c[_T_COG_12] * s12
+    )
+    return did, diq, (tau - c[_F] * w - T_L) * c[_INV_J], w_e
+
+
+@numba.njit(cache=True)
+def torque(c: np.ndarray, i_d: float, i_q: float, th: float) -> float:
+    """τ_m with the constants c of :func:`constants` (see :meth:`PMSMModel.torque`)."""
+    k_d, k_q, s6, s12 = _shape(c, th)
+    return c[_K_T] * (k_d * i_d + k_q * i_q) + c[_K_REL] * i_d * i_q + (c[_T_COG_6] * s6 + c[_T_COG_12] * s12)
+
+
+@numba.njit(cache=True)
+def integrate(
+    c: np.ndarray,
+    i_d: float,
+    i_q: float,
+    w: float,
+    th: float,
+    u_alpha: float,
+    u_beta: float,
+    T_L: float,
+    h: float,
+    n: int,
+) -> State:
+    """n RK4 steps of h with the constants c of :func:`constants` (see :meth:`PMSMModel.integrate`)."""
+    h2 = 0.5 * h
+    h6 = h / 6.0
+    for _ in range(n):
+        a1, a2, a3, a4 = derivatives(c, i_d, i_q, w, th, u_alpha, u_beta, T_L)
+        b1, b2, b3, b4 = derivatives(
+            c, i_d + h2 * a1, i_q + h2 * a2, w + h2 * a3, th + h2 * a4, u_alpha, u_beta, T_L
         )
-
-    def derivatives(
-        i_d: float, i_q: float, w: float, th: float, u_alpha: float, u_beta: float, T_L: float
-    ) -> State:
-        # shape() written out: this runs eight times per current-loop step, and the call costs ~20 %
-        s6 = sin(6.0 * th)
-        c6 = cos(6.0 * th)
-        s12 = 2.0 * s6 * c6
-        c12 = c6 * c6 - s6 * s6
-        k_d = -(kd_6 * s6 + kd_12 * s12)
-        k_q = 1.0 + kq_6 * c6 + kq_12 * c12
-        c = cos(th)
-        s = sin(th)
-        w_e = p * w
-        u_d = u_alpha * c + u_beta * s
-        u_q = u_beta * c - u_alpha * s
-        did = (u_d - R * i_d + w_e * (L_q * i_q - psi_f * k_d)) * inv_L_d
-        diq = (u_q - R * i_q - w_e * (L_d * i_d + psi_f * k_q)) * inv_L_q
-        tau = k_T * (k_d * i_d + k_q * i_q) + k_rel * i_d * i_q + T_cog_6 * s6 + T_cog_12 * s12
-        return did, diq, (tau - F * w - T_L) * inv_J, w_e
-
-    def torque(i_d: float, i_q: float, th: float) -> float:
-        k_d, k_q, T_cog = shape(th)
-        return k_T * (k_d * i_d + k_q * i_q) + k_rel * i_d * i_q + T_cog
-
-    def integrate(x: State, u_alpha: float, u_beta: float, T_L: float, h: float, n: int) -> State:
-        f = derivatives
-        i_d, i_q, w, th = x
-        h2 = 0.5 * h
-        h6 = h / 6.0
-        for _ in range(n):
-            a1, a2, a3, a4 = f(i_d, i_q, w, th, u_alpha, u_beta, T_L)
-            b1, b2, b3, b4 = f(i_d + h2 * a1, i_q + h2 * a2, w + h2 * a3, th + h2 * a4, u_alpha, u_beta, T_L)
-            c1, c2, c3, c4 = f(i_d + h2 * b1, i_q + h2 * b2, w + h2 * b3, th + h2 * b4, u_alpha, u_beta, T_L)
-            d1, d2, d3, d4 = f(i_d + h * c1, i_q + h * c2, w + h * c3, th + h * c4, u_alpha, u_beta, T_L)
-            i_d += h6 * (a1 + 2.0 * (b1 + c1) + d1)
-            i_q += h6 * (a2 + 2.0 * (b2 + c2) + d2)
-            w += h6 * (a3 + 2.0 * (b3 + c3) + d3)
-            th += h6 * (a4 + 2.0 * (b4 + c4) + d4)
-        return i_d, i_q, w, th
-
-    return derivatives, torque, integrate
+        c1, c2, c3, c4 = derivatives(
+            c, i_d + h2 * b1, i_q + h2 * b2, w + h2 * b3, th + h2 * b4, u_alpha, u_beta, T_L
+        )
+        d1, d2, d3, d4 = derivatives(
+            c, i_d + h * c1, i_q + h * c2, w + h * c3, th + h * c4, u_alpha, u_beta, T_L
+        )
+        i_d += h6 * (a1 + 2.0 * (b1 + c1) + d1)
+        i_q += h6 * (a2 + 2.0 * (b2 + c2) + d2)
+        w += h6 * (a3 + 2.0 * (b3 + c3) + d3)
+        th += h6 * (a4 + 2.0 * (b4 + c4) + d4)
+    return i_d, i_q, w, th

@@ -52,6 +52,7 @@ class SaturatingEMPSC(EMPSCController):
 
     def __init__(self, law: ExplicitLaw, params: PaperAParameters, harmonics: tuple[int, ...]) -> None:
         super().__init__(law, law.problem, params, harmonics)
+        self._sigma_min, self._sigma_max = law.problem.theta_min, law.problem.theta_max
         self.saturated = False
         self.uncovered = False
         self._held = 0.0
@@ -63,8 +64,9 @@ class SaturatingEMPSC(EMPSCController):
 
     def _solve(self, sigma: np.ndarray) -> tuple[float, float]:
         # The box is axis-aligned, so clipping is the Euclidean projection; it keeps u_c1 ≤ u_c2.
-        clipped = np.clip(sigma, self.problem.theta_min, self.problem.theta_max)
-        self.saturated = bool(np.any(clipped != sigma))
+        # (The two ufuncs cost a third of np.clip and np.any on six entries, once per period.)
+        clipped = np.minimum(np.maximum(sigma, self._sigma_min), self._sigma_max)
+        self.saturated = bool((clipped != sigma).any())
         try:
             u_c, i_q_ref = super()._solve(clipped)
         except SigmaOutOfRangeError:

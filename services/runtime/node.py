@@ -220,8 +220,9 @@ class RuntimeNode:
     # ----------------------------------------------------------------- status
     def status(self) -> Status:
         """The node's status now."""
+        # outside the lock, which the periods take: a racing latency only shifts a count by one
+        p50, p99 = self.counts.latencies.percentiles()
         with self._lock:
-            p50, p99 = self.counts.latencies.percentiles()
             seq = self.sequences.summary().get(_MEASUREMENTS, {})
             c = self.counts
             counters = {

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from services.plants import PMSMModel, PMSMParams, RippleConfig
+from services.plants import PMSMModel, PMSMParams, RippleConfig, _machine
 
 PARAMS = PMSMParams()
 FLUX_HARMONICS = RippleConfig.only(psi_5=0.03, psi_7=0.02, psi_11=0.015, psi_13=0.01)
@@ -98,3 +98,15 @@ def test_mechanics_follow_paper_a_2() -> None:
     did, diq, dw, dth = model.derivatives((0.0, 1.0, 100.0, 0.3), 0.0, 0.0, 0.02)
     assert dw == pytest.approx((PARAMS.K_t * 1.0 - PARAMS.F * 100.0 - 0.02) / PARAMS.J, rel=1e-12)
     assert dth == pytest.approx(PARAMS.p * 100.0, rel=1e-15)
+
+
+def test_compiled_model_computes_what_its_python_source_does() -> None:
+    # The module docstring's promise: numba changes the speed, not one bit of the results.
+    model = PMSMModel(PARAMS, RippleConfig(T_cog_6=0.004, T_cog_12=0.002, psi_5=0.03, psi_7=0.02))
+    c = model.constants
+    rng = np.random.default_rng(5)
+    for i_d, i_q, w, th, u_a, u_b in rng.uniform(-1.0, 1.0, (50, 6)) * [3.0, 6.0, 400.0, 40.0, 14.0, 14.0]:
+        args = (c, i_d, i_q, w, th, u_a, u_b, 0.02)
+        assert _machine.derivatives(*args) == _machine.derivatives.py_func(*args)
+        assert _machine.torque(c, i_d, i_q, th) == _machine.torque.py_func(c, i_d, i_q, th)
+        assert _machine.integrate(*args, 25e-6, 2) == _machine.integrate.py_func(*args, 25e-6, 2)
