@@ -57,14 +57,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from services.control.scenarios import DRIVE_SEED, make_controller
+    from services.control.scenarios import DRIVE_SEED, EXPLICIT_CONTROLLERS, make_controller
     from services.control.simulation import run_scenario
     from services.plants import PMSMDrive
     from services.reports.runlog import write_run
 
-    if args.check_online and args.controller != "empsc":
-        print("--check-online applies to --controller empsc only (the others have no explicit law)",
-              file=sys.stderr)
+    if args.check_online and args.controller not in EXPLICIT_CONTROLLERS:
+        print(f"--check-online applies to --controller {' or '.join(EXPLICIT_CONTROLLERS)} only "
+              "(the others have no explicit law)", file=sys.stderr)
         return 2
     built = make_controller(args.controller, check_online=args.check_online,
                             report=lambda text: print(text, file=sys.stderr))

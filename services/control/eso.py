@@ -14,13 +14,17 @@ Estimator
 ---------
 Current-estimator form: the measurement x(k) corrects the prediction before it is used,
 
-    ẑ(k|k) = ẑ(k|k−1) + M (x(k) − ẑ₁(k|k−1)),     ẑ(k+1|k) = Φ ẑ(k|k) + Γ u(k),
+    ẑ(k|k) = ẑ(k|k−1) + M (x(k) − ẑ₁(k|k−1)),     ẑ(k+1|k) = Φ ẑ(k|k) + Γ ī(k),
 
 so the prediction error obeys e(k+1) = Φ(I − M C) e(k) = (Φ − L C) e(k) with L = Φ M. Both eigenvalues
 of Φ − LC are placed at p = exp(−ω_o T_s) (the bandwidth parametrisation of an ESO, in discrete time):
 trace 2p and determinant p² give
 
     l₁ = A + 1 − 2p,     l₂ = (1 − p)² / T_s,     M = Φ⁻¹ L = [(l₁ − T_s l₂)/A, l₂].
+
+Like the PDOB (:mod:`.pdob`, (24')), the input is the current carried over the period, ī(k), estimated
+from the measured i_q at its two ends, not the commanded i_q_ref: a current loop that lags or saturates
+would otherwise be read as a disturbance. The prediction ẑ(k+1|k) is therefore formed at k+1.
 
 Bandwidth choice
 ----------------
@@ -45,12 +49,21 @@ import numpy as np
 
 from ._settings import ESO_BANDWIDTH_HZ
 from .params import PAPER_A, PaperAParameters
+from .pdob import carried_current, carried_current_weight
 
 
 class ExtendedStateObserver:
-    """Discrete linear ESO of [x, d]; :meth:`update` with x(k), then :meth:`apply` with u(k)."""
+    """Discrete linear ESO of [x, d]; :meth:`update` with x(k) and the measured i_q(k) every period.
 
-    def __init__(self, params: PaperAParameters = PAPER_A, bandwidth_hz: float = ESO_BANDWIDTH_HZ) -> None:
+    ``current_weight`` is w of (24') (default: the drive's current loop in ``params``).
+    """
+
+    def __init__(
+        self,
+        params: PaperAParameters = PAPER_A,
+        bandwidth_hz: float = ESO_BANDWIDTH_HZ,
+        current_weight: float | None = None,
+    ) -> None:
         self.params = params
         self.bandwidth_hz = bandwidth_hz
         T_s, A = params.T_s, params.A
@@ -60,28 +73,29 @@ class ExtendedStateObserver:
         self.M = np.array([(l1 - T_s * l2) / A, l2])
         self._Phi = np.array([[A, T_s], [0.0, 1.0]])
         self._Gamma = np.array([params.B, 0.0])
+        self.current_weight = (
+            carried_current_weight(T_s, params.T_s_current, params.current_bandwidth_hz)
+            if current_weight is None else float(current_weight)
+        )
         self.reset()
 
     def reset(self) -> None:
         """No estimate: the first :meth:`update` starts at the measured speed with d̂ = 0."""
-        self._predicted: np.ndarray | None = None
         self._corrected: np.ndarray | None = None
+        self._i_q: float = 0.0
 
     @property
     def d_hat(self) -> float:
         """Current estimate d̂(k|k) of the lumped disturbance (rad/s²)."""
         return 0.0 if self._corrected is None else float(self._corrected[1])
 
-    def update(self, x: float) -> float:
-        """Correct with the measured speed x(k); return d̂(k|k) (rad/s²)."""
-        if self._predicted is None:
+    def update(self, x: float, i_q: float) -> float:
+        """Predict ẑ(k|k−1) with ī(k−1), correct with the measured speed x(k); return d̂(k|k) (rad/s²)."""
+        if self._corrected is None:
             self._corrected = np.array([x, 0.0])
         else:
-            self._corrected = self._predicted + self.M * (x - self._predicted[0])
+            carried = carried_current(i_q, self._i_q, self.current_weight)
+            predicted = self._Phi @ self._corrected + self._Gamma * carried
+            self._corrected = predicted + self.M * (x - predicted[0])
+        self._i_q = i_q
         return float(self._corrected[1])
-
-    def apply(self, u: float) -> None:
-        """Predict ẑ(k+1|k) with the commanded current u(k)."""
-        if self._corrected is None:
-            raise RuntimeError("ExtendedStateObserver.apply() needs a preceding update()")
-        self._predicted = self._Phi @ self._corrected + self._Gamma * u

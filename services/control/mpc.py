@@ -168,12 +168,12 @@ class EMPSCController(_MPCSpeedController):
 
     def update(self, sample: SpeedSample, omega_ref: float) -> float:
         """Table 1, steps 2–5: PDOB update (14), σ (40), the law, i_q_ref (38)."""
-        estimate = self.pdob.observe(sample.omega_m, sample.theta_e)
+        estimate = self.pdob.observe(sample.omega_m, sample.theta_e, sample.i_q)
         sigma = np.array([
             estimate.d_x, omega_ref, sample.omega_m, estimate.epsilon, estimate.u_c1, estimate.u_c2,
         ])
         u_c, i_q_ref = self._solve(sigma)
-        self.pdob.apply(i_q_ref, u_c)
+        self.pdob.apply(u_c)
         return i_q_ref
 
 
@@ -218,8 +218,6 @@ class MPCESOController(_MPCSpeedController):
 
     def update(self, sample: SpeedSample, omega_ref: float) -> float:
         """ESO correction, σ = [0, x_d, x, T_s d̂, 0, 0], the law, i_q_ref = U*_0."""
-        d_hat = self.eso.update(sample.omega_m)
+        d_hat = self.eso.update(sample.omega_m, sample.i_q)
         sigma = np.array([0.0, omega_ref, sample.omega_m, self.params.T_s * d_hat, 0.0, 0.0])
-        _, i_q_ref = self._solve(sigma)
-        self.eso.apply(i_q_ref)
-        return i_q_ref
+        return self._solve(sigma)[1]

@@ -7,6 +7,7 @@ currents in A, torques in Nm, times in s.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -14,7 +15,7 @@ from dataclasses import dataclass
 # named once, with the drive it belongs to.
 from services.plants import TAU_RATED, PMSMParams
 
-__all__ = ["PAPER_A", "RPM_PER_RAD_S", "TAU_RATED", "PaperAParameters"]
+__all__ = ["PAPER_A", "RPM_PER_RAD_S", "TAU_RATED", "TUNED_EMPSC", "PaperAParameters"]
 
 # The machine values are the drive's own (services.plants.PMSMParams), so the controllers' model and
 # the emulated drive cannot drift apart. Its F is 6e-5 Nm·s/rad, not Table 2's 6e-4: PMSMParams
@@ -107,3 +108,15 @@ class PaperAParameters:
 
 #: The values of Tables 2 and 3.
 PAPER_A = PaperAParameters()
+
+#: The tuned PDOB's orders: the 1st (the current sensors' offset, the largest torque order a 2 kHz
+#: speed loop can still act on at 2000 rpm) and the 2nd. Paper A's 6th and 12th are dropped: at 2000
+#: and 3000 rpm they sit at or above the loop's 1 kHz Nyquist frequency, and at 300 rpm (150 and
+#: 300 Hz) the lag of the FOAW speed estimate turns their adaptation unstable; the orders table of
+#: tests/benchmarks/bench_empsc_tuning.py measures both.
+TUNED_HARMONICS = (1, 2)
+#: R = r_weight·I of the tuned EMPSC, chosen once on the 2000 rpm calibration scenario by
+#: tests/benchmarks/bench_empsc_tuning.py (the README gives its table) and then used at every speed.
+TUNED_R_WEIGHT = 0.2
+#: Our EMPSC: paper A's parameters but for R and the PDOB's orders (see the two constants above).
+TUNED_EMPSC = dataclasses.replace(PAPER_A, r_weight=TUNED_R_WEIGHT, harmonics=TUNED_HARMONICS)

@@ -59,18 +59,37 @@ With φ held over each period, the K_ρ ḟ x term of (15) is the jump K_ρ(φ(k
 in (14), and the auxiliary ξ cancels out of ρ̂_J(k) − ρ̂_J(k−1). What is left needs only measured
 increments, no derivative:
 
-    ρ̂_J(k+1) = ρ̂_J(k) + K_ρ φ(k)[x(k+1) − A x(k) − B u(k) − T_s φ(k)ᵀρ̂_J(k)] + T_s φ(k) e_x(k),
-    x̂(k+1)  = x̂(k) + T_s[a x(k) + b ū(k) + φ(k)ᵀρ̂_J(k)].
+    ρ̂_J(k+1) = ρ̂_J(k) + K_ρ φ(k)[x(k+1) − A x(k) − B ī(k) − T_s φ(k)ᵀρ̂_J(k)] + T_s φ(k) e_x(k),
+    x̂(k+1)  = x̂(k) + T_s[a x(k) + b(ī(k) + u_c(k)) + φ(k)ᵀρ̂_J(k)],
 
-On the Euler plant (24), x(k+1) − A x − B u = T_s φᵀρ_J, so the bracket is T_s φᵀe_ρ and the errors obey
+where ī(k) is the q current the machine carried over period k (next section). On the Euler plant
+(24), x(k+1) − A x − B ī = T_s φᵀρ_J, so the bracket is T_s φᵀe_ρ and the errors obey
 
     e_ρ(k+1) = e_ρ − T_s φ(K_ρ s + e_x),     e_x(k+1) = e_x + T_s(s − K_x e_x),     s = φᵀe_ρ,
 
     ΔV = −T_s(K_ρ s² + K_x e_x²) + ½T_s²[|φ|²(K_ρ s + e_x)² + (s − K_x e_x)²].
 
-With |φ|² = 1 + N_H = 4 (three harmonics), K_ρ = 25, κ1 = 5 ≤ K_x ≤ κ2 = 30 and T_s = 0.5 ms, the
-second term is at most T_s(1.25 s² + 0.45 e_x²) and the first at most −T_s(25 s² + 5 e_x²): V decreases
-at every step, for any choice of u_c within (23).
+With |φ|² = 1 + N_H ≤ 5 (up to four harmonics), K_ρ = 25, κ1 = 5 ≤ K_x ≤ κ2 = 30 and T_s = 0.5 ms,
+the second term is at most T_s(1.6 s² + 0.45 e_x²) and the first at most −T_s(25 s² + 5 e_x²): V
+decreases at every step, for any choice of u_c within (23).
+
+The input u of (24): the current carried, not the current commanded
+-------------------------------------------------------------------
+Paper A's u in (24) and (34) is the speed loop's output i_q_ref, which assumes the current loop holds
+i_q = i_q_ref over the whole period. It does not: the PI current loop (1000 Hz, one 50 µs computation
+delay) needs about a third of the period to follow a step, and near the voltage limit it cannot follow
+at all (accelerating through 1900 rpm on the drive emulator, i_q_ref = 6.5 A gives i_q ≈ 3.3 A, since
+R_s i_q + ω_e ψ_f leaves no headroom on the 24 V bus). With u = i_q_ref the innovation reads the
+missing 3.2 A as a load of K_t·3.2 A ≈ 0.2 Nm, and once the speed arrives that phantom load is fed
+forward by the MPC: overshoot. The observer is therefore driven by an estimate ī(k) of the current
+actually carried, from the two measured samples that bracket the period,
+
+    ī(k) = (1 − w) i_q(k+1) + w i_q(k),                                                 (24')
+
+with the weight w of :func:`carried_current_weight` for a first-order current loop of bandwidth ω_c
+and delay T_d. The x̂ prediction is made with the same ī(k), so it is deferred to :meth:`PDOB.observe`
+of period k+1, when i_q(k+1) is known. With an ideal current loop (w = 0, i_q(k+1) = u(k)) all of the
+above is the paper's algorithm exactly.
 
 Limits of the sampled regressor
 -------------------------------
@@ -108,6 +127,28 @@ def compensation_bounds(e_x: float, b: float, kappa1: float, kappa2: float) -> t
     return (low, high) if low <= high else (high, low)
 
 
+def carried_current_weight(T_s: float, delay: float, bandwidth_hz: float) -> float:
+    r"""w of (24'): the weight of i_q(k) in the estimate of the current carried over period k.
+
+    A first-order current loop of time constant τ = 1/(2π f_c) that starts answering a new reference
+    u after a delay T_d carries i(t) = i₀ for t < T_d and u + (i₀ − u)e^{−(t−T_d)/τ} after, so with
+    r = e^{−(T_s−T_d)/τ} the period's end sample is i₁ = u + (i₀ − u) r and its mean is
+    ī = u + (i₀ − u) g, g = [T_d + τ(1 − r)] / T_s. Eliminating u: ī = (1 − w) i₁ + w i₀ with
+    w = (g − r)/(1 − r). An ideal loop (T_d = 0, τ → 0) gives w = 0: the end sample is the mean.
+    """
+    if bandwidth_hz == float("inf"):
+        return delay / T_s
+    tau = 1.0 / (2.0 * np.pi * bandwidth_hz)
+    r = float(np.exp(-(T_s - delay) / tau))
+    g = (delay + tau * (1.0 - r)) / T_s
+    return (g - r) / (1.0 - r)
+
+
+def carried_current(i_q_end: float, i_q_start: float, weight: float) -> float:
+    """ī of (24'): the q current carried over a period, from its end and start samples (A)."""
+    return (1.0 - weight) * i_q_end + weight * i_q_start
+
+
 @dataclass(frozen=True)
 class PDOBEstimate:
     """What the PDOB hands to the MPC at period k.
@@ -117,7 +158,7 @@ class PDOBEstimate:
     e_x: observation error x(k) − x̂(k) (rad/s).
     u_c1, u_c2: bounds (22') on the compensation u_c (A).
     epsilon: ε(k) = T_s φ(k)ᵀρ̂_J(k), the disturbance's one-period effect on the speed (rad/s), (27).
-    d_x: the model mismatch (34), T_s φ(k)ᵀρ̂_J(k) − x(k) + A x(k−1) + B u(k−1) (rad/s); 0 at k = 0.
+    d_x: the model mismatch (34), T_s φ(k)ᵀρ̂_J(k) − x(k) + A x(k−1) + B ī(k−1) (rad/s); 0 at k = 0.
     rho_hat: ρ̂ = J ρ̂_J in the paper's units, [−T̂_L, k̂^s, k̂^c, …] (Nm).
     """
 
@@ -132,31 +173,41 @@ class PDOBEstimate:
 class PDOB:
     """Periodic disturbance observer, discretised as in the module docstring.
 
-    Each period: :meth:`observe` with the measured speed and angle, then :meth:`apply` with the
-    current u(k) actually commanded and the compensation u_c(k) chosen (by the MPC, or by (19')).
-    u is the speed loop's command i_q_ref, as in (24) and (34): it is what the current loop holds
-    over the period, whereas the measured i_q is one instantaneous sample of it.
+    Each period: :meth:`observe` with the measured speed, angle and q current, then :meth:`apply` with
+    the compensation u_c(k) chosen (by the MPC, or by (19')). The current carried over the period
+    that just ended is estimated from the measured i_q by (24'), with ``current_weight`` w
+    (default: :func:`carried_current_weight` for the drive's current loop in ``params``).
     """
 
-    def __init__(self, params: PaperAParameters = PAPER_A, harmonics: tuple[int, ...] | None = None) -> None:
+    def __init__(
+        self,
+        params: PaperAParameters = PAPER_A,
+        harmonics: tuple[int, ...] | None = None,
+        current_weight: float | None = None,
+    ) -> None:
         self.params = params
         self.harmonics = tuple(params.harmonics if harmonics is None else harmonics)
+        self.current_weight = (
+            carried_current_weight(params.T_s, params.T_s_current, params.current_bandwidth_hz)
+            if current_weight is None else float(current_weight)
+        )
         self.reset()
 
     def reset(self) -> None:
         """Back to ρ̂ = 0 and no history; the next :meth:`observe` starts x̂ at the measured speed."""
         self._rho_J = np.zeros(1 + 2 * len(self.harmonics))
         self._x_hat: float | None = None
-        self._previous: tuple[float, float, np.ndarray, float] | None = None  # x, u, φ, e_x at k−1
-        self._pending: tuple[float, np.ndarray, float] | None = None  # x, φ, e_x at k, awaiting u
+        # (x, i_q, φ, e_x, u_c) of period k−1, and (x, i_q, φ, e_x) of period k awaiting its u_c
+        self._previous: tuple[float, float, np.ndarray, float, float] | None = None
+        self._pending: tuple[float, float, np.ndarray, float] | None = None
 
     @property
     def rho_hat(self) -> np.ndarray:
         """ρ̂ in the paper's units (Nm): [−T̂_L, k̂_n^s, k̂_n^c, …]."""
         return self.params.J * self._rho_J
 
-    def observe(self, x: float, theta_e: float) -> PDOBEstimate:
-        """Period k: update ρ̂_J with x(k), then return e_x(k), the bounds (22'), ε(k) and d_x(k)."""
+    def observe(self, x: float, theta_e: float, i_q: float) -> PDOBEstimate:
+        """Period k: update x̂ and ρ̂_J with x(k), θ_e(k), i_q(k); return e_x(k), (22'), ε(k) and d_x(k)."""
         p = self.params
         if self._pending is not None:
             raise RuntimeError("PDOB.apply() must follow every observe() before the next observe()")
@@ -165,23 +216,23 @@ class PDOB:
             self._x_hat = x
             d_x_increment = None
         else:
-            x_prev, u_prev, phi_prev, e_x_prev = self._previous
-            d_x_increment = x - p.A * x_prev - p.B * u_prev  # T_s φᵀρ_J on the model (24)
+            x_prev, i_q_prev, phi_prev, e_x_prev, u_c_prev = self._previous
+            carried = carried_current(i_q, i_q_prev, self.current_weight)
+            self._x_hat = self._x_hat + p.T_s * (
+                p.a * x_prev + p.b * (carried + u_c_prev) + float(phi_prev @ self._rho_J))
+            d_x_increment = x - p.A * x_prev - p.B * carried  # T_s φᵀρ_J on the model (24)
             innovation = d_x_increment - p.T_s * phi_prev @ self._rho_J
             self._rho_J = self._rho_J + p.K_rho * phi_prev * innovation + p.T_s * phi_prev * e_x_prev
         e_x = x - self._x_hat
         epsilon = p.T_s * float(phi @ self._rho_J)
         d_x = 0.0 if d_x_increment is None else epsilon - d_x_increment
         u_c1, u_c2 = compensation_bounds(e_x, p.b, p.kappa1, p.kappa2)
-        self._pending = (x, phi, e_x)
+        self._pending = (x, i_q, phi, e_x)
         return PDOBEstimate(e_x=e_x, u_c1=u_c1, u_c2=u_c2, epsilon=epsilon, d_x=d_x, rho_hat=self.rho_hat)
 
-    def apply(self, u: float, u_c: float) -> None:
-        """Period k: record the commanded current u(k) and the compensation u_c(k); predict x̂(k+1)."""
+    def apply(self, u_c: float) -> None:
+        """Period k: record the compensation u_c(k) the MPC chose (x̂(k+1) follows at the next observe)."""
         if self._pending is None:
             raise RuntimeError("PDOB.apply() needs a preceding observe()")
-        p = self.params
-        x, phi, e_x = self._pending
-        self._x_hat = self._x_hat + p.T_s * (p.a * x + p.b * (u + u_c) + float(phi @ self._rho_J))
-        self._previous = (x, u, phi, e_x)
+        self._previous = (*self._pending, u_c)
         self._pending = None

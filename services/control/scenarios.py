@@ -31,7 +31,7 @@ from services.explicit.problem import MPQP
 from .base import SpeedController
 from .empsc import APPLIED_OUTPUTS, build_empsc_problem
 from .mpc import EMPSCController, MPCESOController, OnlineMPCController, OnlineQP
-from .params import PAPER_A, PaperAParameters
+from .params import PAPER_A, TUNED_EMPSC, PaperAParameters
 from .pi import PISpeedController
 
 if TYPE_CHECKING:  # the compiler core is imported only where a law is loaded or compiled
@@ -42,8 +42,13 @@ REPO_ROOT = pathlib.Path(__file__).resolve().parents[2]
 LAW_CACHE_DIR = REPO_ROOT / "out" / "laws"
 #: The shipped artefact of paper A's EMPSC (services.synthesis.seeds).
 EMPSC_ARTEFACT = "paper-a-empsc"
-#: Controllers by CLI name. "online-mpc" is the EMPSC with piqp in place of the explicit law.
-CONTROLLERS = ("pi", "empsc", "online-mpc", "mpc-eso")
+#: The shipped artefact of our tuned EMPSC (params.TUNED_EMPSC).
+TUNED_ARTEFACT = "paper-a-empsc-tuned"
+#: Controllers by CLI name. "empsc" has paper A's tuning, "empsc-tuned" ours (params.TUNED_EMPSC);
+#: "online-mpc" is the paper-tuned EMPSC with piqp in place of the explicit law.
+CONTROLLERS = ("pi", "empsc", "empsc-tuned", "online-mpc", "mpc-eso")
+#: The explicit-law controllers: their parameters and the artefact that may hold their law.
+EXPLICIT_CONTROLLERS = {"empsc": (PAPER_A, EMPSC_ARTEFACT), "empsc-tuned": (TUNED_EMPSC, TUNED_ARTEFACT)}
 #: The oracle: the explicit and the online solution must agree to this (issue 3), in A.
 ORACLE_TOLERANCE = 1e-6
 #: Two mp-QPs are the same problem when their matrices agree to this (JSON round-trips are exact; this
@@ -109,21 +114,21 @@ class LawSource:
     label: str
 
 
-def _from_artefact(problem: MPQP) -> LawSource | None:
+def _from_artefact(problem: MPQP, name: str) -> LawSource | None:
     from services.explicit.law import ExplicitLaw
     from services.synthesis import ArtefactStore, NotFoundError
     from services.synthesis._settings import DEFAULT_STORE, LAW_FILE
 
     try:
         store = ArtefactStore(DEFAULT_STORE, recover=False)
-        loaded = store.load(EMPSC_ARTEFACT, "latest")
+        loaded = store.load(name, "latest")
     except (NotFoundError, OSError):
         return None
     law = ExplicitLaw.from_dict(json.loads(loaded.files[LAW_FILE]))
     if tuple(law.outputs) != tuple(APPLIED_OUTPUTS) or not same_problem(law.problem, problem):
         return None  # compiled for other parameters: not this controller's law
     version = loaded.manifest["version"]
-    return LawSource(law, f"artefact {loaded.path}", f"{EMPSC_ARTEFACT}@{version}")
+    return LawSource(law, f"artefact {loaded.path}", f"{name}@{version}")
 
 
 def _write_atomically(path: pathlib.Path, text: str) -> None:
@@ -140,14 +145,15 @@ def empsc_law(
     cache_dir: pathlib.Path = LAW_CACHE_DIR,
     use_artefact: bool = True,
     report: Callable[[str], None] | None = None,
+    artefact: str = EMPSC_ARTEFACT,
 ) -> LawSource:
-    """The explicit EMPSC law for ``params``: shipped artefact, else the cache, else compiled and cached."""
+    """The explicit EMPSC law for ``params``: shipped ``artefact``, else the cache, else compiled (cached)."""
     from services.explicit import solve
     from services.explicit.law import ExplicitLaw
 
     problem = build_empsc_problem(params)
     if use_artefact:
-        found = _from_artefact(problem)
+        found = _from_artefact(problem, artefact)
         if found is not None:
             return found
     digest = problem_digest(problem)
@@ -227,8 +233,9 @@ def make_controller(
 ) -> BuiltController:
     """The controller of CLI name ``name`` (one of CONTROLLERS), with paper A's parameters.
 
-    For ``empsc`` the explicit law comes from :func:`empsc_law` unless ``law`` is given; with
-    ``check_online`` every period is also solved by piqp and compared (:class:`CheckedLaw`).
+    For ``empsc`` and ``empsc-tuned`` (EXPLICIT_CONTROLLERS, whose parameters replace ``params``) the
+    explicit law comes from :func:`empsc_law` unless ``law`` is given; with ``check_online`` every
+    period is also solved by piqp and compared (:class:`CheckedLaw`).
     """
     if name == "pi":
         return BuiltController(name, PISpeedController(params), "pi")
@@ -236,8 +243,9 @@ def make_controller(
         return BuiltController(name, OnlineMPCController(params), "online-mpc@piqp")
     if name == "mpc-eso":
         return BuiltController(name, MPCESOController(params), "mpc-eso@piqp")
-    if name == "empsc":
-        source = law if law is not None else empsc_law(params, report=report)
+    if name in EXPLICIT_CONTROLLERS:
+        params, artefact = EXPLICIT_CONTROLLERS[name]
+        source = law if law is not None else empsc_law(params, report=report, artefact=artefact)
         problem = build_empsc_problem(params)
         oracle = CheckedLaw(source.law, problem) if check_online else None
         controller = EMPSCController(oracle if oracle is not None else source.law, problem, params)

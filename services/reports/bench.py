@@ -30,6 +30,7 @@ from services.control.params import PAPER_A
 from services.control.scenarios import (
     CONTROLLERS,
     DRIVE_SEED,
+    EXPLICIT_CONTROLLERS,
     LOAD_TEST,
     STEADY_DURATION,
     STEP_SPEED_RPM,
@@ -75,7 +76,9 @@ TARGETS = {"TRF": -39.0, "THD": -28.0, "load_dip": -50.0}
 #: ripple of quantisation noise, which is not overshoot. 1 rpm is 0.05 % of the 2000 rpm step.
 OVERSHOOT_TOL_RPM = 1.0
 #: Controllers compared with PI in the improvement tables.
-CHALLENGERS = ("empsc", "online-mpc", "mpc-eso")
+CHALLENGERS = ("empsc", "empsc-tuned", "online-mpc", "mpc-eso")
+#: The controller whose torque harmonics are tabulated against PI's.
+HARMONICS_CHALLENGER = "empsc-tuned"
 #: A run is limited by the drive when i_q_ref sits at ±i_q_max for more than LIMITED_SHARE of its window
 #: with a mean beyond LIMITED_SHARE·i_q_max, one-sided (the controller asks for full current, on
 #: average, in one direction), or when its steady speed misses the reference by more than the 2 %
@@ -97,15 +100,15 @@ class Job:
     check_online: bool = False
 
 
-_worker_law: LawSource | None = None
+_worker_laws: dict[str, LawSource] = {}
 
 
-def _law() -> LawSource:
-    """The explicit law, read from the cache once per worker process (the parent made sure it is there)."""
-    global _worker_law
-    if _worker_law is None:
-        _worker_law = empsc_law()
-    return _worker_law
+def _law(controller: str) -> LawSource:
+    """The controller's explicit law, read once per worker process (the parent made sure it is cached)."""
+    if controller not in _worker_laws:
+        params, artefact = EXPLICIT_CONTROLLERS[controller]
+        _worker_laws[controller] = empsc_law(params, artefact=artefact)
+    return _worker_laws[controller]
 
 
 def run_job(job: Job) -> dict:
@@ -115,7 +118,7 @@ def run_job(job: Job) -> dict:
 
     started = time.perf_counter()
     built = make_controller(job.controller, check_online=job.check_online,
-                            law=_law() if job.controller == "empsc" else None)
+                            law=_law(job.controller) if job.controller in EXPLICIT_CONTROLLERS else None)
     s = job.scenario
     result = run_scenario(built.controller, PMSMDrive(seed=DRIVE_SEED), s.speed_rpm, s.duration, s.load_nm,
                           s.load_from, s.load_to)
@@ -129,9 +132,9 @@ def run_job(job: Job) -> dict:
 def jobs_for(quick: bool) -> list[Job]:
     """The bench's runs, longest first (so the pool's last jobs are short)."""
     if quick:
-        return [Job("table5", c, QUICK_SCENARIO, c == "empsc") for c in QUICK_CONTROLLERS]
+        return [Job("table5", c, QUICK_SCENARIO, c in EXPLICIT_CONTROLLERS) for c in QUICK_CONTROLLERS]
     load = [Job("load", c, LOAD_TEST) for c in CONTROLLERS]
-    table5 = [Job("table5", c, Scenario(v, STEADY_DURATION), c == "empsc")
+    table5 = [Job("table5", c, Scenario(v, STEADY_DURATION), c in EXPLICIT_CONTROLLERS)
               for c in CONTROLLERS for v in TABLE5_SPEEDS_RPM]
     return load + table5
 
@@ -254,7 +257,8 @@ def load_table(results: dict[tuple[str, str, float], dict]) -> str:
     return markdown_table(header, rows)
 
 
-def harmonics_table(results: dict[tuple[str, str, float], dict], challenger: str = "empsc") -> str:
+def harmonics_table(results: dict[tuple[str, str, float], dict],
+                    challenger: str = HARMONICS_CHALLENGER) -> str:
     """τ_m amplitude at the PDOB's orders, PI vs the challenger, each order's frequency against the speed
     loop's Nyquist frequency: the measurement behind "where physics says no"."""
     nyquist = 0.5 / PAPER_A.T_s
@@ -346,9 +350,10 @@ def run_bench(quick: bool = False, workers: int = DEFAULT_WORKERS,
     """Run the bench, print the tables, write table5.md and bench.json into ``out``; return the results."""
     started = time.perf_counter()
     jobs = jobs_for(quick)
-    if any(j.controller == "empsc" for j in jobs):
-        source = empsc_law(report=print)  # compile and cache before the workers need it
-        print(f"EMPSC law: {source.label} from {source.origin}")
+    for name in sorted({j.controller for j in jobs} & set(EXPLICIT_CONTROLLERS)):
+        params, artefact = EXPLICIT_CONTROLLERS[name]
+        source = empsc_law(params, report=print, artefact=artefact)  # compile and cache before the workers
+        print(f"{name} law: {source.label} from {source.origin}")
     total = sum(j.scenario.duration for j in jobs)
     bar = ProgressBar(f"bench pmsm ({len(jobs)} runs, {workers} workers)", total)
     results: dict[tuple[str, str, float], dict] = {}
@@ -383,7 +388,7 @@ def run_bench(quick: bool = False, workers: int = DEFAULT_WORKERS,
         ("Load 0.1 Nm from 7 s to 9 s at 2000 rpm", load_table(results),
          ["dip: largest drop of the speed below its pre-load mean while the load is on; "
           "recovery: back within 10 % of the dip."]),
-        ("Torque ripple at the PDOB's orders, PI vs EMPSC", harmonics_table(results),
+        (f"Torque ripple at the PDOB's orders, PI vs {HARMONICS_CHALLENGER}", harmonics_table(results),
          [f"The speed loop samples at {1 / PAPER_A.T_s:.0f} Hz; a harmonic at or above its Nyquist frequency "
           f"({0.5 / PAPER_A.T_s:.0f} Hz) aliases in the measured speed, and no speed-loop controller can "
           "cancel it: its change in this table is what physics allows there."]),

@@ -22,12 +22,13 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from services.control import metrics
-from services.control.params import PAPER_A, RPM_PER_RAD_S
+from services.control.params import PAPER_A, RPM_PER_RAD_S, TUNED_EMPSC
 from services.control.scenarios import STEADY_FROM
 from services.control.simulation import SimulationResult
 
-#: Orders of the electrical frequency whose torque amplitude is reported (the PDOB's, paper A App. A).
-TORQUE_ORDERS = PAPER_A.harmonics
+#: Orders of the electrical frequency whose torque amplitude is reported: paper A's PDOB orders
+#: (Appendix A) and the tuned EMPSC's.
+TORQUE_ORDERS = tuple(sorted(set(PAPER_A.harmonics) | set(TUNED_EMPSC.harmonics)))
 #: A command within this of ±i_q_max (A) counts as at the current limit (the clamp makes it exact).
 CLAMP_TOL = 1e-9
 

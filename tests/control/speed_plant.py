@@ -2,13 +2,17 @@
 
 J ω̇ = K_t i_q − F ω − T_L + Σ_n k_n^s sin(nθ_e) + k_n^c cos(nθ_e),   θ̇_e = p ω,
 
-with an ideal current loop (i_q = i_q_ref held over T_s) and exact speed measurement. Integrated by RK4
+with an ideal current loop (i_q = i_q_ref held over T_s, and reported as the measured i_q) and exact
+speed measurement. An observer on this plant takes the end-of-period sample as the period's current
+(w = 0 of services.control.pdob (24')). Integrated by RK4
 at T_s / SUBSTEPS, or, with ``euler=True``, stepped exactly by the forward-Euler model (24)
 x(k+1) = A x(k) + B u(k) + T_s φ(k)ᵀρ that the PDOB is derived for.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -17,6 +21,9 @@ from services.control.base import SpeedSample
 from services.control.params import PAPER_A, PaperAParameters
 
 SUBSTEPS = 20
+#: Paper A's parameters with the ideal current loop of this plant: no delay, infinite bandwidth, so the
+#: observers' carried-current weight w of (24') is 0.
+IDEAL_LOOP = dataclasses.replace(PAPER_A, T_s_current=0.0, current_bandwidth_hz=math.inf)
 
 
 @dataclass
@@ -29,6 +36,7 @@ class SpeedPlant:
     omega: float = 0.0
     theta_e: float = 0.0
     t: float = 0.0
+    i_q: float = 0.0
 
     def disturbance_torque(self, theta_e: float) -> float:
         return -self.load + sum(ks * np.sin(n * theta_e) + kc * np.cos(n * theta_e)
@@ -39,7 +47,7 @@ class SpeedPlant:
         return (p.K_t * i_q - p.F * omega + self.disturbance_torque(theta_e)) / p.J, p.p * omega
 
     def sample(self) -> SpeedSample:
-        return SpeedSample(t=self.t, theta_e=self.theta_e, omega_m=self.omega, i_d=0.0, i_q=0.0)
+        return SpeedSample(t=self.t, theta_e=self.theta_e, omega_m=self.omega, i_d=0.0, i_q=self.i_q)
 
     def step(self, i_q: float) -> SpeedSample:
         p = self.params
@@ -61,6 +69,7 @@ class SpeedPlant:
                 th += h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
             self.omega, self.theta_e = w, th
         self.t += p.T_s
+        self.i_q = i_q
         return self.sample()
 
 

@@ -15,8 +15,7 @@ def _run(eso, d, n, u=1.0):
     """Euler plant (24) with a constant disturbance d (rad/s²) and a constant current u."""
     x, estimates = 50.0, []
     for _ in range(n):
-        estimates.append(eso.update(x))
-        eso.apply(u)
+        estimates.append(eso.update(x, u))
         x = PAPER_A.A * x + PAPER_A.B * u + PAPER_A.T_s * d
     return np.array(estimates)
 
@@ -40,5 +39,3 @@ def test_converges_to_the_disturbance():
     assert estimates[-1] == pytest.approx(-295.3, rel=1e-9)
     eso.reset()
     assert eso.d_hat == 0.0
-    with pytest.raises(RuntimeError, match="preceding update"):
-        eso.apply(0.0)

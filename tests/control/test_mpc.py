@@ -17,7 +17,7 @@ from services.control.empsc import (
 from services.control.mpc import EMPSCController, MPCESOController, OnlineMPCController, OnlineQP
 from services.control.params import PAPER_A, RPM_PER_RAD_S
 
-from .speed_plant import SpeedPlant
+from .speed_plant import IDEAL_LOOP, SpeedPlant
 
 #: KKT check: slack below which a constraint counts as active, and the optimality tolerance
 #: (the online QP is polished on its active set, so it is exact to round-off).
@@ -125,7 +125,7 @@ def _step(controller, plant, rpm, n, load_at=None, load=0.1):
 def test_empsc_step_has_no_overshoot_and_rejects_a_load_with_the_pdob():
     # 1200 rpm: the orders 2, 6, 12 (200, 600, 1200 Hz) alias onto distinct frequencies at 2 kHz
     # sampling; at 2000 rpm the 12th is at the sampling rate itself, indistinguishable from the load
-    controller = OnlineMPCController()
+    controller = OnlineMPCController(IDEAL_LOOP)
     ref = 1200 / RPM_PER_RAD_S
     omega, command, sigmas, zs = _step(controller, SpeedPlant(euler=True), 1200, 3000, load_at=1000)
     t = np.arange(1, 3001) * PAPER_A.T_s
@@ -139,7 +139,7 @@ def test_empsc_step_has_no_overshoot_and_rejects_a_load_with_the_pdob():
 
 
 def test_mpc_eso_rejects_a_constant_load():
-    controller = MPCESOController()
+    controller = MPCESOController(IDEAL_LOOP)
     ref = 1000 / RPM_PER_RAD_S
     omega, _, sigmas, zs = _step(controller, SpeedPlant(euler=True), 1000, 2000, load_at=500)
     assert controller.eso.d_hat == pytest.approx(-0.1 / PAPER_A.J, rel=1e-4)

@@ -2,14 +2,23 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from services.control.params import PAPER_A, RPM_PER_RAD_S
-from services.control.pdob import PDOB, compensation_bounds, regressor
+from services.control.pdob import (
+    PDOB,
+    carried_current,
+    carried_current_weight,
+    compensation_bounds,
+    regressor,
+)
 from services.control.pi import PISpeedController
+from services.plants import LoadProfile, PMSMDrive
 
 from .speed_plant import SpeedPlant
 
@@ -32,14 +41,14 @@ def _observe_closed_loop(plant: SpeedPlant, rpm: float, n: int, gain_choice=None
     gain_choice(k) picks K_x ∈ [κ1, κ2] at period k (midpoint when None). Yields the observer's
     estimate and the plant after every observe().
     """
-    pi, pdob = PISpeedController(), PDOB()
+    pi, pdob = PISpeedController(), PDOB(current_weight=0.0)
     sample = plant.sample()
     for k in range(n):
-        estimate = pdob.observe(sample.omega_m, sample.theta_e)
+        estimate = pdob.observe(sample.omega_m, sample.theta_e, sample.i_q)
         yield k, estimate, pdob
         u = pi.update(sample, rpm / RPM_PER_RAD_S)
         K_x = 0.5 * (PAPER_A.kappa1 + PAPER_A.kappa2) if gain_choice is None else gain_choice(k)
-        pdob.apply(u, K_x * estimate.e_x / PAPER_A.b)
+        pdob.apply(K_x * estimate.e_x / PAPER_A.b)
         sample = plant.step(u)
 
 
@@ -126,7 +135,64 @@ def test_lyapunov_function_decreases_every_period_for_any_gain_in_the_bounds(see
 def test_observe_and_apply_must_alternate():
     pdob = PDOB()
     with pytest.raises(RuntimeError, match="preceding observe"):
-        pdob.apply(0.0, 0.0)
-    pdob.observe(0.0, 0.0)
+        pdob.apply(0.0)
+    pdob.observe(0.0, 0.0, 0.0)
     with pytest.raises(RuntimeError, match="must follow"):
-        pdob.observe(0.0, 0.0)
+        pdob.observe(0.0, 0.0, 0.0)
+
+
+def test_carried_current_weight_of_an_ideal_loop_is_zero():
+    assert carried_current_weight(PAPER_A.T_s, 0.0, math.inf) == 0.0
+
+
+@settings(max_examples=50, deadline=None)
+@given(delay_fraction=st.floats(0.0, 0.5), bandwidth_hz=st.floats(300.0, 20_000.0),
+       i_start=st.floats(-6.5, 6.5), target=st.floats(-6.5, 6.5))
+def test_carried_current_is_the_mean_of_a_first_order_response(delay_fraction, bandwidth_hz, i_start, target):
+    # the response i(t) of (24')'s derivation, integrated numerically (midpoint rule on a fine grid)
+    T_s = PAPER_A.T_s
+    delay = delay_fraction * T_s
+    tau = 1.0 / (2.0 * math.pi * bandwidth_hz)
+    t = (np.arange(200_000) + 0.5) * (T_s / 200_000)
+    i = np.where(t < delay, i_start, target + (i_start - target) * np.exp(-(t - delay) / tau))
+    i_end = target + (i_start - target) * math.exp(-(T_s - delay) / tau)
+    w = carried_current_weight(T_s, delay, bandwidth_hz)
+    assert carried_current(i_end, i_start, w) == pytest.approx(float(np.mean(i)), abs=1e-6)
+
+
+def test_on_the_drive_the_carried_current_beats_the_end_sample_and_the_command():
+    # The emulated drive (PI current loop, delay, voltage limit): ī of (24') against the true mean i_q
+    # over each period, through a step to 2000 rpm (full current, then the voltage limit) and a load.
+    drive, pi = PMSMDrive(seed=0, load=LoadProfile(0.1, 0.25, None)), PISpeedController()
+    drive.reset()
+    sample, ref = drive.sample, 2000 / RPM_PER_RAD_S
+    weight = carried_current_weight(PAPER_A.T_s, PAPER_A.T_s_current, PAPER_A.current_bandwidth_hz)
+    errors = {"carried": [], "end": [], "command": []}
+    for _ in range(800):
+        u = pi.update(sample, ref)
+        start = sample.i_q
+        sample, truth = drive.step(u)
+        mean = float(np.mean(truth.i_dq[:, 1]))
+        errors["carried"].append(carried_current(sample.i_q, start, weight) - mean)
+        errors["end"].append(sample.i_q - mean)
+        errors["command"].append(u - mean)
+    rms = {k: float(np.sqrt(np.mean(np.square(v)))) for k, v in errors.items()}
+    assert rms["carried"] < 0.7 * rms["end"] and rms["carried"] < 0.2 * rms["command"], rms
+
+
+def test_no_phantom_load_while_the_drive_runs_out_of_voltage():
+    # Accelerating to 2000 rpm the current loop saturates: i_q_ref = 6.5 A, i_q ≈ 3.3 A. An observer
+    # fed the command would read the missing current as a load of ≈ 0.2 Nm; fed ī it stays near 0.
+    drive, pi, pdob = PMSMDrive(seed=0), PISpeedController(), PDOB()
+    drive.reset()
+    sample, ref = drive.sample, 2000 / RPM_PER_RAD_S
+    worst, shortfall = 0.0, 0.0
+    for _ in range(500):
+        estimate = pdob.observe(sample.omega_m, sample.theta_e, sample.i_q)
+        worst = max(worst, abs(estimate.rho_hat[0]))
+        u = pi.update(sample, ref)
+        pdob.apply(0.0)
+        sample, _ = drive.step(u)
+        shortfall = max(shortfall, u - sample.i_q)
+    assert shortfall > 2.0  # the run does reach the voltage limit
+    assert worst < 0.03
