@@ -48,8 +48,8 @@ DURATION_S = 10.0
 LOAD_NM = 0.1
 LOAD_FROM_S = 7.0
 LOAD_TO_S = 9.0
-#: The controller run by default: the shipped seed (services/synthesis/seeds.py).
-DEFAULT_CONTROLLER = "paper-a-empsc@latest"
+#: The controller run by default: our tuned EMPSC, a shipped seed (services/synthesis/seeds.py).
+DEFAULT_CONTROLLER = "paper-a-empsc-tuned@latest"
 DRIVE_ID = "demo"
 SEED = 0
 #: Steady-state window of SR, TRF and THD (s): settled after the step, before the load.

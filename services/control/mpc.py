@@ -135,6 +135,7 @@ class EMPSCController(_MPCSpeedController):
     law: σ ↦ z*(σ), e.g. ``services.explicit.solve(problem, outputs=APPLIED_OUTPUTS)`` or OnlineQP.
     problem: the mp-QP the law solves (its box is checked before every call).
     params: paper A's parameters; harmonics: PDOB orders (default params.harmonics).
+    current_weight: w of the PDOB's carried current (24') (default: from params' current loop).
     """
 
     def __init__(
@@ -143,9 +144,10 @@ class EMPSCController(_MPCSpeedController):
         problem: MPQP,
         params: PaperAParameters = PAPER_A,
         harmonics: tuple[int, ...] | None = None,
+        current_weight: float | None = None,
     ) -> None:
         super().__init__(law, problem, params)
-        self.pdob = PDOB(params, harmonics)
+        self.pdob = PDOB(params, harmonics, current_weight)
 
     @classmethod
     def explicit(

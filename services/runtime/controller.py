@@ -50,8 +50,14 @@ class SaturatingEMPSC(EMPSCController):
         command was held.
     """
 
-    def __init__(self, law: ExplicitLaw, params: PaperAParameters, harmonics: tuple[int, ...]) -> None:
-        super().__init__(law, law.problem, params, harmonics)
+    def __init__(
+        self,
+        law: ExplicitLaw,
+        params: PaperAParameters,
+        harmonics: tuple[int, ...],
+        current_weight: float | None = None,
+    ) -> None:
+        super().__init__(law, law.problem, params, harmonics, current_weight)
         self._sigma_min, self._sigma_max = law.problem.theta_min, law.problem.theta_max
         self.saturated = False
         self.uncovered = False
@@ -146,7 +152,8 @@ class RuntimeController:
 
     def adopt_state(self, previous: RuntimeController) -> bool:
         """Take over the observer of ``previous`` (a bumpless swap); False when the PDOBs differ."""
-        same = previous.params.harmonics == self.params.harmonics and previous.params.T_s == self.params.T_s
+        same = (previous.params.harmonics == self.params.harmonics and previous.params.T_s == self.params.T_s
+                and previous.controller.pdob.current_weight == self.controller.pdob.current_weight)
         if same:
             self.controller.pdob = previous.controller.pdob
         return same
@@ -193,7 +200,9 @@ def build_controller(loaded: LoadedArtefact) -> RuntimeController:
         )
     params = _parameters(runtime)
     law = ExplicitLaw.from_dict(json.loads(loaded.files[runtime.get("law", "law.json")]))
-    controller = SaturatingEMPSC(law, params, params.harmonics)
+    # artefacts built before (24') carry no weight: their PDOB takes the default of params' current loop
+    weight = runtime["observer"].get("carried_current_weight")
+    controller = SaturatingEMPSC(law, params, params.harmonics, None if weight is None else float(weight))
     # The law builds its point evaluator on first use (most of a second for the paper's law): do it
     # now, before the node declares itself ready, not in the first control period (or during a swap).
     law(0.5 * (law.problem.theta_min + law.problem.theta_max))

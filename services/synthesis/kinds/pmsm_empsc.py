@@ -15,6 +15,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from services.control.empsc import APPLIED_OUTPUTS, SIGMA_NAMES, SigmaBox, build_empsc_problem
 from services.control.params import PAPER_A, PaperAParameters
+from services.control.pdob import carried_current_weight
 
 from . import BuiltController, Kind, SpecBase
 
@@ -94,11 +95,15 @@ def build(spec: PmsmEmpscSpec) -> BuiltController:
                 "K_rho": params.K_rho, "kappa1": params.kappa1, "kappa2": params.kappa2,
                 "harmonics": list(params.harmonics),
                 "regressor": "φ = [1, sin nθ_e, cos nθ_e for n in harmonics]",
+                "current_input": "ī(k) = (1 − w) i_q(k+1) + w i_q(k), the measured q current carried "
+                "over period k (24')",
+                "carried_current_weight": carried_current_weight(
+                    params.T_s, params.T_s_current, params.current_bandwidth_hz),
             },
             "sigma": {
                 "names": list(SIGMA_NAMES),
                 "assembly": {
-                    "d_x": "ε(k) − (x(k) − A x(k−1) − B u(k−1)), 0 at k = 0 (34)",
+                    "d_x": "ε(k) − (x(k) − A x(k−1) − B ī(k−1)), 0 at k = 0 (34), (24')",
                     "x_d": "speed reference ω_ref (rad/s)",
                     "x": "measured speed ω_m(k) (rad/s)",
                     "epsilon": "T_s φ(k)ᵀρ̂_J(k) (27)",
