@@ -1,9 +1,10 @@
-"""H-polytopes {θ : A θ ≤ b}: normalisation, Chebyshev centre, facets and redundancy, by LP (HiGHS)."""
+"""H-polytopes {θ : A θ ≤ b}: normalisation, Chebyshev centre, facets and redundancy (compiled; LP: HiGHS)."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from ._lp import linprog
@@ -13,6 +14,33 @@ from ._settings import RADIUS_TOL, REDUNDANCY_TOL
 _RADIUS_CAP = 10.0
 #: Rows with a smaller norm are constant: 0 ≤ b.
 _ZERO_ROW = 1e-12
+#: Iterations of one facet ascent: this many per row of the polytope, plus a constant.
+_ASCENT_ITERATIONS_PER_ROW = 10
+_ASCENT_ITERATIONS = 50
+#: Newton steps towards each facet's analytic centre.
+_CENTRE_ITERATIONS = 5
+#: Norm below which a row, orthogonalised against the working set, counts as dependent on it.
+_DEPENDENT_ROW = 1e-11
+#: Norm of the projected objective (unit rows) below which the ascent is stationary on its face. Below
+#: it the direction is mostly rounding (not orthogonal to the working set); over the box it changes the
+#: objective by less than 6e-9 (nθ ≤ 8), within ``MEMBERSHIP_TOL``.
+_STATIONARY = 1e-9
+#: Multipliers below −this are negative (the dropped row may still be left for ascent).
+_MULTIPLIER_SIGN = 1e-11
+#: A row blocks a direction d only when a_iᵀd exceeds this times |d|: a row whose part orthogonal to
+#: the working set is smaller is dependent on it (and meets d only by rounding), so this stays above
+#: ``_DEPENDENT_ROW``. Passing such a row violates it by at most this times the step.
+_BLOCKING = 1e-10
+#: A step shorter than this (scaled units) is degenerate, and Bland's rule picks the row to drop.
+_DEGENERATE_STEP = 1e-14
+#: Relative difference under which two rays meet rows at the same distance (no unique first row).
+_RAY_TIE = 1e-12
+#: Relative pivot below which Gaussian elimination reports a singular matrix.
+_PIVOT = 1e-14
+#: Fraction of the distance to the nearest row that one Newton step may travel.
+_NEWTON_DAMPING = 0.9
+#: Newton decrement below which the analytic-centre iteration stops.
+_NEWTON_DECREMENT = 1e-6
 
 
 def normalise(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
@@ -100,75 +128,350 @@ def facets(A: np.ndarray, b: np.ndarray, candidates: np.ndarray | None = None) -
     return found
 
 
-def facets_by_duality(A: np.ndarray, b: np.ndarray, center: np.ndarray) -> list[Facet] | None:
-    """The facets of a bounded polytope from one convex hull of its polar dual, without LPs.
+def facets_by_ascent(A: np.ndarray, b: np.ndarray, center: np.ndarray) -> list[Facet]:
+    """The facets of a bounded polytope {θ : A θ ≤ b} (unit-norm rows) with a strict interior point c.
 
-    With the interior point c, row i reads a_iᵀ(θ − c) ≤ β_i, β_i > 0. Its dual point is a_i / β_i; the
-    rows that are facets are exactly the dual points that are vertices of their convex hull, and each
-    facet of that hull is a vertex v = c − n/o of the polytope (n, o the hull facet's normal and offset).
-    The mean of the vertices on a facet lies in the facet's relative interior.
-    Returns None when qhull cannot decide (degenerate input); callers fall back to :func:`facets`.
+    Row i is a facet when  max a_iᵀθ  over the other rows exceeds b_i by more than ``REDUNDANCY_TOL``;
+    rows are tested in turn and a redundant one leaves the system, so that of two rows on one facet one stays.
+    That LP is decided by a primal active-set ascent from c (compiled, see :func:`_ascend`), which stops
+    as soon as row i is cut and warm-starts from the last optimal vertex, which is feasible for every LP
+    of the polytope. A ray from c along a_i first meets a row that is a facet, so those rows need no
+    ascent. Each facet's point, the analytic centre within its hyperplane, steers the step across.
+    Rows on which the ascent fails (degenerate or iteration limit) are settled by :func:`facets`.
     """
-    from scipy.spatial import ConvexHull, QhullError
-
     beta = b - A @ center
     if np.any(beta <= 0):
-        return None
-    dual = A / beta[:, None]
-    try:
-        hull = ConvexHull(dual)
-    except (QhullError, ValueError):
-        return None
-    offsets = hull.equations[:, -1]
-    if np.any(offsets >= 0):
-        return None
-    vertices = center - hull.equations[:, :-1] / offsets[:, None]
-    # Sum, for every dual vertex (row), the primal vertices of the hull facets that contain it.
-    n_rows = A.shape[0]
-    rows_of = hull.simplices.reshape(-1)
-    repeated = np.repeat(vertices, hull.simplices.shape[1], axis=0)
-    # bincount per coordinate: an order of magnitude faster than np.add.at for this scatter-add.
-    sums = np.stack([np.bincount(rows_of, weights=repeated[:, j], minlength=n_rows)
-                     for j in range(A.shape[1])], axis=1)
-    counts = np.bincount(rows_of, minlength=n_rows).astype(float)
-    found: list[Facet] = []
-    for i in hull.vertices:
-        point = sums[i] / counts[i]
-        slack = b - A @ point
+        return facets(A, b)
+    A = np.ascontiguousarray(A, dtype=float)
+    status, points = _irredundant(A, beta, REDUNDANCY_TOL, _RADIUS_CAP,
+                                  _ASCENT_ITERATIONS_PER_ROW * A.shape[0] + _ASCENT_ITERATIONS)
+    rows = np.flatnonzero(status == 1)
+    points = _facet_centres(A, beta, rows, points, _CENTRE_ITERATIONS)
+    found = []
+    for i in rows:
+        slack = beta - A @ points[i]
         slack[i] = np.inf
-        found.append(Facet(int(i), point, float(slack.min())))
-    # qhull decides "vertex of the dual hull" to its own precision; a dual point it calls interior whose
-    # row still cuts off a primal vertex is a (small) facet after all, and dropping it would enlarge
-    # the region into its neighbours. Such rows are settled by the exact LP test.
-    others = np.setdiff1d(np.arange(n_rows), hull.vertices)
-    if others.size:
-        cutting = others[np.max(vertices @ A[others].T - b[others], axis=0) > REDUNDANCY_TOL]
-        if cutting.size:
-            found.extend(facets(A, b, cutting))
+        found.append(Facet(int(i), center + points[i], float(slack.min())))
+    failed = np.flatnonzero(status < 0)
+    if failed.size:
+        found.extend(facets(A, b, failed))
     return found
 
 
 def analytic_center(A: np.ndarray, b: np.ndarray, start: np.ndarray, iterations: int = 5) -> np.ndarray:
     """A point near the analytic centre of {θ : Aθ ≤ b}, by damped Newton steps from a strict interior point.
 
-    It only needs to sit well inside the polytope (for the polar-dual hull), not to be the exact centre.
+    It only needs to sit well inside the polytope (for the facets' ascents), not to be the exact centre.
     """
-    theta = start.copy()
+    A = np.ascontiguousarray(A, dtype=float)
+    return start + _newton_centre(A, b - A @ start, np.arange(A.shape[0]), -1, np.zeros(A.shape[1]),
+                                  iterations)
+
+
+# -- compiled kernels ------------------------------------------------------------------------------
+# Every polytope here is shifted so that its interior point is the origin: {y : A y ≤ β}, β > 0.
+
+
+@numba.njit(cache=True)
+def _add_row(A: np.ndarray, i: int, k: int, Q: np.ndarray, R: np.ndarray) -> bool:
+    """Orthonormalise row i of A against Q[:k] into Q[k] (Gram–Schmidt, twice for accuracy).
+
+    R[k, :k + 1] receives its coordinates in that basis; False when it is (numerically) dependent.
+    """
+    n = A.shape[1]
+    v = Q[k]
+    for c in range(n):
+        v[c] = A[i, c]
+    for s in range(k):
+        R[k, s] = 0.0
+    for _ in range(2):
+        for s in range(k):
+            dot = 0.0
+            for c in range(n):
+                dot += Q[s, c] * v[c]
+            R[k, s] += dot
+            for c in range(n):
+                v[c] -= dot * Q[s, c]
+    norm = 0.0
+    for c in range(n):
+        norm += v[c] * v[c]
+    norm = np.sqrt(norm)
+    if norm < _DEPENDENT_ROW:
+        return False
+    R[k, k] = norm
+    for c in range(n):
+        v[c] /= norm
+    return True
+
+
+@numba.njit(cache=True)
+def _ascend(A, beta, alive, j, cap, cut_tol, max_iter, y, W, k, Q, R, in_w, Ay, d, Ad, h, lam):
+    """Increase a_jᵀy over {A y ≤ β} (the ``alive`` rows) with row j relaxed to β_j + cap, from a feasible y
+    with tight rows W[:k].
+
+    The working set W holds linearly independent tight rows; the direction is a_j projected on their
+    null space, and at a stationary point the row with the most negative multiplier is dropped (the
+    one of least index after a degenerate step, Bland's rule against cycling).
+    Returns (status, k): 1 when a_jᵀy > β_j + cut_tol (row j is cut; y is feasible for the others),
+    0 at an optimum below that (row j is redundant; y, W[:k] are an optimal vertex or face point),
+    negative on failure (−1 iterations, −2 dependent rows, −3 unbounded).
+    """
+    m, n = A.shape
+    kept = 0
+    for r in range(k):
+        if W[r] != j:  # row j is relaxed in this LP, so it cannot be tight
+            W[kept] = W[r]
+            kept += 1
+    k = kept
+    in_w[:] = False
+    for r in range(k):
+        in_w[W[r]] = True
+        if not _add_row(A, W[r], r, Q, R):
+            return -2, k
+    for i in range(m):
+        acc = 0.0
+        for c in range(n):
+            acc += A[i, c] * y[c]
+        Ay[i] = acc
+    degenerate = False
+    for _ in range(max_iter):
+        for s in range(k):
+            acc = 0.0
+            for c in range(n):
+                acc += Q[s, c] * A[j, c]
+            h[s] = acc
+        d_norm2 = 0.0
+        if k < n:
+            for c in range(n):
+                d[c] = A[j, c]
+            for s in range(k):
+                for c in range(n):
+                    d[c] -= h[s] * Q[s, c]
+            for c in range(n):
+                d_norm2 += d[c] * d[c]
+        if d_norm2 <= _STATIONARY * _STATIONARY:
+            # a_j = Σ λ_r a_{W[r]}: back-substitute through the triangular R.
+            for s in range(k - 1, -1, -1):
+                acc = h[s]
+                for r in range(s + 1, k):
+                    acc -= R[r, s] * lam[r]
+                lam[s] = acc / R[s, s]
+            q = -1
+            if degenerate:
+                least = m
+                for r in range(k):
+                    if lam[r] < -_MULTIPLIER_SIGN and W[r] < least:
+                        least = W[r]
+                        q = r
+            else:
+                low = -_MULTIPLIER_SIGN
+                for r in range(k):
+                    if lam[r] < low:
+                        low = lam[r]
+                        q = r
+            if q == -1:
+                return 0, k
+            in_w[W[q]] = False
+            for r in range(q, k - 1):
+                W[r] = W[r + 1]
+            k -= 1
+            for r in range(q, k):
+                if not _add_row(A, W[r], r, Q, R):
+                    return -2, k
+            continue
+        d_norm = np.sqrt(d_norm2)
+        step = np.inf
+        blocking = -1
+        for i in range(m):
+            if in_w[i] or not alive[i]:
+                continue
+            acc = 0.0
+            for c in range(n):
+                acc += A[i, c] * d[c]
+            Ad[i] = acc
+            if acc <= _BLOCKING * d_norm:
+                continue
+            bound = beta[i] + cap if i == j else beta[i]
+            t = max(bound - Ay[i], 0.0) / acc
+            if t < step:
+                step = t
+                blocking = i
+        if blocking < 0:
+            return -3, k
+        for c in range(n):
+            y[c] += step * d[c]
+        for i in range(m):
+            if alive[i] and not in_w[i]:
+                Ay[i] += step * Ad[i]
+        degenerate = step * d_norm < _DEGENERATE_STEP
+        if Ay[j] > beta[j] + cut_tol:
+            return 1, k
+        W[k] = blocking
+        in_w[blocking] = True
+        if not _add_row(A, blocking, k, Q, R):
+            return -2, k
+        k += 1
+    return -1, k
+
+
+@numba.njit(cache=True)
+def _irredundant(A, beta, cut_tol, cap, max_iter):
+    """Per row of {A y ≤ β}: status (1 facet, 0 redundant, < 0 undecided) and, for facets, a point on it
+    in its relative interior (all other rows strictly satisfied)."""
+    m, n = A.shape
+    status = np.zeros(m, np.int64)
+    points = np.zeros((m, n))
+    # The ray y = t a_j first meets row i at t = β_i / a_iᵀa_j; a unique first meeting is a facet point.
+    for j in range(m):
+        first = np.inf
+        hit = -1
+        unique = True
+        for i in range(m):
+            c = 0.0
+            for col in range(n):
+                c += A[i, col] * A[j, col]
+            if c > _BLOCKING:
+                t = beta[i] / c
+                if t < first * (1.0 - _RAY_TIE):
+                    first = t
+                    hit = i
+                    unique = True
+                elif t <= first * (1.0 + _RAY_TIE):
+                    unique = False
+        if hit >= 0 and unique and status[hit] == 0:
+            status[hit] = 1
+            for col in range(n):
+                points[hit, col] = first * A[j, col]
+    Q = np.zeros((n, n))
+    R = np.zeros((n, n))
+    in_w = np.zeros(m, np.bool_)
+    Ay = np.zeros(m)
+    d = np.zeros(n)
+    Ad = np.zeros(m)
+    h = np.zeros(n)
+    lam = np.zeros(n)
+    y_start = np.zeros(n)
+    W_start = np.empty(n, np.int64)
+    k_start = 0
+    y = np.zeros(n)
+    W = np.empty(n, np.int64)
+    # A redundant row leaves the system before the next test: of two rows on one facet, each is
+    # redundant given the other, and testing both against all rows would drop the facet. Testing from
+    # the last row keeps the first of them (a primal row before a dual or parameter-set row).
+    alive = np.ones(m, np.bool_)
+    for j in range(m - 1, -1, -1):
+        if status[j] == 1:
+            continue
+        y[:] = y_start
+        W[:] = W_start
+        s, k = _ascend(A, beta, alive, j, cap, cut_tol, max_iter, y, W, k_start, Q, R, in_w, Ay, d, Ad, h,
+                       lam)
+        status[j] = s
+        alive[j] = s != 0
+        if s == 1:
+            # Scaling y back onto hyperplane j keeps every other row strict (y = 0 is interior).
+            reach = 0.0
+            for col in range(n):
+                reach += A[j, col] * y[col]
+            for col in range(n):
+                points[j, col] = y[col] * (beta[j] / reach)
+        elif s == 0:
+            # An optimum of a redundant row lies in the polytope: a feasible start for the next LP.
+            y_start[:] = y
+            W_start[:] = W
+            k_start = k
+    return status, points
+
+
+@numba.njit(cache=True)
+def _solve(M: np.ndarray, r: np.ndarray) -> tuple[bool, np.ndarray]:
+    """M x = r by Gaussian elimination with partial pivoting; False when a pivot is negligible."""
+    n = r.size
+    M = M.copy()
+    x = r.copy()
+    big = 0.0
+    for i in range(n):
+        for k in range(n):
+            big = max(big, abs(M[i, k]))
+    for c in range(n):
+        p = c
+        for i in range(c + 1, n):
+            if abs(M[i, c]) > abs(M[p, c]):
+                p = i
+        if abs(M[p, c]) <= _PIVOT * big:
+            return False, x
+        if p != c:
+            for k in range(n):
+                M[c, k], M[p, k] = M[p, k], M[c, k]
+            x[c], x[p] = x[p], x[c]
+        for i in range(c + 1, n):
+            f = M[i, c] / M[c, c]
+            if f != 0.0:
+                for k in range(c, n):
+                    M[i, k] -= f * M[c, k]
+                x[i] -= f * x[c]
+    for c in range(n - 1, -1, -1):
+        acc = x[c]
+        for k in range(c + 1, n):
+            acc -= M[c, k] * x[k]
+        x[c] = acc / M[c, c]
+    return True, x
+
+
+@numba.njit(cache=True)
+def _newton_centre(A, beta, rows, on, y, iterations):
+    """Damped Newton steps for  min −Σ log(β_i − a_iᵀy)  over ``rows`` (row ``on`` excluded and held as
+    the equality a_onᵀy = β_on when on ≥ 0), from a point y strictly inside the other rows."""
+    n = A.shape[1]
+    size = n + 1 if on >= 0 else n
+    y = y.copy()
     for _ in range(iterations):
-        slack = b - A @ theta
-        inv = 1.0 / slack
-        gradient = A.T @ inv
-        hessian = (A * (inv * inv)[:, None]).T @ A
-        try:
-            step = -np.linalg.solve(hessian, gradient)
-        except np.linalg.LinAlgError:
+        K = np.zeros((size, size))
+        rhs = np.zeros(size)
+        for i in rows:
+            if i == on:
+                continue
+            slack = beta[i]
+            for c in range(n):
+                slack -= A[i, c] * y[c]
+            if slack <= 0.0:
+                return y
+            inv = 1.0 / slack
+            for c in range(n):
+                rhs[c] -= inv * A[i, c]
+                for e in range(n):
+                    K[c, e] += inv * inv * A[i, c] * A[i, e]
+        if on >= 0:
+            for c in range(n):
+                K[c, n] = A[on, c]
+                K[n, c] = A[on, c]
+        ok, solution = _solve(K, rhs)
+        if not ok:
+            return y
+        decrease = 0.0
+        reach = 1.0
+        for i in rows:
+            if i == on:
+                continue
+            rate = 0.0
+            slack = beta[i]
+            for c in range(n):
+                rate += A[i, c] * solution[c]
+                slack -= A[i, c] * y[c]
+            if rate > 0.0:
+                reach = min(reach, _NEWTON_DAMPING * slack / rate)
+        for c in range(n):
+            decrease += rhs[c] * solution[c]
+            y[c] += reach * solution[c]
+        if decrease < _NEWTON_DECREMENT:
             break
-        decrease = A @ step
-        positive = decrease > 0
-        t = 1.0
-        if np.any(positive):
-            t = min(1.0, 0.9 * float(np.min(slack[positive] / decrease[positive])))
-        theta = theta + t * step
-        if -gradient @ step < 1e-6:
-            break
-    return theta
+    return y
+
+
+@numba.njit(cache=True)
+def _facet_centres(A, beta, rows, points, iterations):
+    """Each facet's point moved towards the analytic centre of the facet (within its hyperplane)."""
+    centres = points.copy()
+    for j in rows:
+        centres[j] = _newton_centre(A, beta, rows, j, points[j], iterations)
+    return centres

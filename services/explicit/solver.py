@@ -39,8 +39,9 @@ _STEPS = (FACET_STEP, FACET_STEP / 10, FACET_STEP / 100, FACET_STEP / 1000)
 _TOUCH_TOL = 1e-8
 #: Random points per parameter dimension in the final coverage pass.
 _COVERAGE_SAMPLES_PER_DIM = 400
-#: Row × sample entries tested at once in the coverage pass; bounds its memory.
-_COVER_BLOCK_ENTRIES = 4_000_000
+#: Row × sample entries tested at once in the coverage pass: bounds its memory, and small enough that
+#: the samples a group covers leave the test of the next.
+_COVER_BLOCK_ENTRIES = 500_000
 #: What ``_region_at`` answers for a point where the QP has no feasible z.
 _INFEASIBLE = -1
 #: Perturbed tries from a point whose identified active set gives a lower-dimensional region.
@@ -176,9 +177,7 @@ class _Explorer:
         # Rows that the parameter box alone implies cannot be facets; skipping them saves LPs.
         box_max = np.abs(A).sum(axis=1)
         candidates = np.flatnonzero((box_max > b - 1e-12) | (kind == 2))
-        found = polytope.facets_by_duality(A[candidates], b[candidates], center)
-        if found is None:
-            found = polytope.facets(A[candidates], b[candidates])
+        found = polytope.facets_by_ascent(A[candidates], b[candidates], center)
         found = [polytope.Facet(int(candidates[f.row]), f.point, f.radius) for f in found]
         rows = np.array([f.row for f in found], dtype=int)
         region = _Region(law, A[rows], b[rows], kind[rows], index[rows], center, radius)
@@ -299,14 +298,33 @@ class _Explorer:
                 self._drain()
 
     def _covered(self, samples: np.ndarray) -> np.ndarray:
-        """For each sample, whether some region found so far contains it (checked in blocks)."""
+        """For each sample, whether some region found so far contains it.
+
+        Regions are tested largest first, in groups of about ``_COVER_BLOCK_ENTRIES`` row × sample
+        entries, each against the samples still uncovered: most samples fall in the few largest regions
+        and then drop out, so the many small regions meet only the rest.
+        """
         A, b, owner = self.rows.view()
         starts = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])
+        ends = np.r_[starts[1:], b.size]
         covered = np.zeros(samples.shape[0], dtype=bool)
-        block = max(1, _COVER_BLOCK_ENTRIES // max(1, b.size))
-        for lo in range(0, samples.shape[0], block):
-            outside = (A @ samples[lo:lo + block].T > b[:, None]).astype(np.int32)
-            covered[lo:lo + block] = np.any(np.add.reduceat(outside, starts, axis=0) == 0, axis=0)
+        remaining = np.arange(samples.shape[0])
+        order = np.argsort([-r.radius for r in self.regions], kind="stable")
+        at = 0
+        while at < order.size and remaining.size:
+            group = [order[at]]
+            entries = (ends[order[at]] - starts[order[at]]) * remaining.size
+            at += 1
+            while at < order.size and entries < _COVER_BLOCK_ENTRIES:
+                group.append(order[at])
+                entries += (ends[order[at]] - starts[order[at]]) * remaining.size
+                at += 1
+            rows = np.concatenate([np.arange(starts[g], ends[g]) for g in group])
+            lengths = np.array([ends[g] - starts[g] for g in group])
+            outside = (A[rows] @ samples[remaining].T > b[rows, None]).astype(np.int32)
+            inside = np.any(np.add.reduceat(outside, np.r_[0, np.cumsum(lengths)[:-1]], axis=0) == 0, axis=0)
+            covered[remaining[inside]] = True
+            remaining = remaining[~inside]
         return covered
 
     def _initial_point(self) -> np.ndarray:
