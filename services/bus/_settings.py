@@ -27,3 +27,5 @@ ENV_PORT = "EMPC_ZENOH_PORT"
 SCHEMA_FOLDER = "schemas/bus"
 #: Prefix of the schema names in MCAP files and of the JSON Schema ``$id``.
 SCHEMA_NAME_PREFIX = "empc.bus."
+#: What services.bus.session.low_latency() sets in a Zenoh configuration.
+LOW_LATENCY_SETTINGS = {"transport/unicast/lowlatency": True, "transport/unicast/qos/enabled": False}

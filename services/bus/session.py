@@ -16,7 +16,7 @@ import pathlib
 
 import zenoh
 
-from services.bus._settings import DEFAULT_PORT, ENV_CONFIG, ENV_PORT, LOOPBACK
+from services.bus._settings import DEFAULT_PORT, ENV_CONFIG, ENV_PORT, LOOPBACK, LOW_LATENCY_SETTINGS
 
 
 def peer_config(port: int = DEFAULT_PORT, host: str = LOOPBACK) -> zenoh.Config:
@@ -80,8 +80,26 @@ def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
         "--zenoh-port", metavar="PORT", type=int, default=None,
         help=f"rendezvous port of the loopback peers (default: ${ENV_PORT}, else {DEFAULT_PORT})",
     )
+    group.add_argument(
+        "--zenoh-low-latency", action="store_true",
+        help="Zenoh's low-latency transport (no transmission queue, no QoS; see low_latency())",
+    )
+
+
+def low_latency(config: zenoh.Config) -> zenoh.Config:
+    """``config`` with Zenoh's low-latency unicast transport, which needs QoS off.
+
+    A put is then written to the link by the calling thread, instead of being queued for the
+    transmission thread (one thread hand-off less per message; no batching, no priorities). Peers with
+    and without it connect to each other. The transport does not fragment: a message larger than one
+    batch (64 KiB) is dropped, so a node fetching artefacts over Zenoh must not use it.
+    """
+    for key, value in LOW_LATENCY_SETTINGS.items():
+        config.insert_json5(key, json.dumps(value))
+    return config
 
 
 def config_from_args(args: argparse.Namespace) -> zenoh.Config:
     """The configuration chosen by the options of :func:`add_zenoh_arguments`."""
-    return resolve_config(args.zenoh_config, args.zenoh_port)
+    config = resolve_config(args.zenoh_config, args.zenoh_port)
+    return low_latency(config) if args.zenoh_low_latency else config

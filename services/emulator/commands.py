@@ -8,7 +8,7 @@ from services.bus import add_zenoh_arguments, config_from_args, open_session, va
 from services.emulator._settings import LOCKSTEP_COMMAND_TIMEOUT_S, SAFE_AFTER_PERIODS, START_TIMEOUT_S
 from services.emulator.node import NO_RUNTIME, EmulatorNode, EmulatorOptions
 from services.plants import LoadProfile, PMSMDrive
-from services.runtime.process import pin_to_cpu, printer, stop_on_signals, tune_interpreter
+from services.runtime.process import add_process_arguments, printer, stop_on_signals, tune_process
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -63,15 +63,13 @@ def register_serve(serve_subparsers: argparse._SubParsersAction) -> None:
         help="receive commands in a callback, or from a polled FIFO channel",
     )
     tuning.add_argument("--no-truth", action="store_true", help="do not publish the truth channel")
-    tuning.add_argument("--cpu", type=int, default=None, help="pin the process to this CPU")
+    add_process_arguments(tuning)
     add_zenoh_arguments(pmsm)
     pmsm.set_defaults(func=_serve_pmsm)
 
 
 def _serve_pmsm(args: argparse.Namespace) -> int:
-    tune_interpreter()
-    if args.cpu is not None:
-        pin_to_cpu(args.cpu)
+    tune_process(args, printer())
     stop = stop_on_signals()
     drive = PMSMDrive(seed=args.seed, load=LoadProfile(args.load_nm, args.load_from, args.load_to))
     options = EmulatorOptions(

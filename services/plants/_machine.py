@@ -76,6 +76,10 @@ class PMSMModel:
         self.ripple = ripple
         #: The constant vector the compiled functions take (:func:`constants`).
         self.constants = constants(params, ripple)
+        # The first call in a process loads (or compiles) the machine code, most of a second: here, not
+        # in the first period of a drive that runs against the wall clock.
+        integrate(self.constants, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1)
+        torque(self.constants, 0.0, 0.0, 0.0)
 
     def derivatives(self, x: State, u_alpha: float, u_beta: float, T_L: float) -> State:
         """dx/dt at state x for the stationary-frame voltage (u_α, u_β) (V) and load torque T_L (Nm)."""

@@ -15,7 +15,7 @@ from services.runtime._settings import DEFAULT_SPEED_RPM, SWAP_TIMEOUT_S
 from services.runtime.artefacts import ArtefactUnavailable, ControllerRef, load_artefact, serve_artefacts
 from services.runtime.controller import RuntimeController, UnsupportedArtefact, build_controller
 from services.runtime.node import RuntimeNode, RuntimeOptions, SpeedReference, swap_key
-from services.runtime.process import pin_to_cpu, printer, stop_on_signals, tune_interpreter
+from services.runtime.process import add_process_arguments, printer, stop_on_signals, tune_process
 from services.synthesis._settings import DEFAULT_STORE
 
 #: Environment variable holding the synthesis service's bearer token, when reads need one.
@@ -52,7 +52,7 @@ def register_serve(serve_subparsers: argparse._SubParsersAction) -> None:
     tuning = parser.add_argument_group("loop options (see tests/benchmarks/bench_loop.py)")
     tuning.add_argument("--handler", choices=("callback", "channel"), default="callback")
     tuning.add_argument("--express", action="store_true", help="express (unbatched) command publisher")
-    tuning.add_argument("--cpu", type=int, default=None, help="pin the process to this CPU")
+    add_process_arguments(tuning)
     faults = parser.add_argument_group("fault injection (tests)")
     faults.add_argument(
         "--inject-loss", type=float, default=0.0, help="drop this fraction of the measurements on arrival"
@@ -84,10 +84,8 @@ def _loader(args: argparse.Namespace, session: zenoh.Session):  # type: ignore[n
 
 
 def _serve_runtime(args: argparse.Namespace) -> int:
-    tune_interpreter()
     report = printer()
-    if args.cpu is not None:
-        pin_to_cpu(args.cpu)
+    tune_process(args, report)
     stop = stop_on_signals()
     with open_session(config_from_args(args)) as session:
         load = _loader(args, session)

@@ -3,6 +3,7 @@ and :class:`Children`, how an orchestrator (the demo, the loop benchmark) runs n
 
 from __future__ import annotations
 
+import argparse
 import os
 import pathlib
 import signal
@@ -59,6 +60,45 @@ def printer() -> Callable[[str], None]:
 def pin_to_cpu(cpu: int) -> None:
     """Run this process (every thread) on one CPU only."""
     os.sched_setaffinity(0, {cpu})
+
+
+def add_process_arguments(group: argparse._ArgumentGroup) -> None:
+    """``--cpu``, ``--rt-priority`` and ``--nice``: a loop node's process options (:func:`tune_process`)."""
+    group.add_argument("--cpu", type=int, default=None, help="pin the process to this CPU")
+    group.add_argument(
+        "--rt-priority",
+        type=int,
+        default=None,
+        metavar="N",
+        help="run under SCHED_FIFO at priority N (1-99), so that the loop preempts ordinary jobs",
+    )
+    group.add_argument(
+        "--nice", type=int, default=None, metavar="N", help="set the process' nice value (negative: favoured)"
+    )
+
+
+def tune_process(args: argparse.Namespace, report: Callable[[str], None]) -> None:
+    """Apply the options of :func:`add_process_arguments` and the GIL switch interval; before the Zenoh
+    session opens, so that its threads inherit the scheduling policy.
+
+    SCHED_FIFO threads run until they block, ahead of every ordinary thread: a node whose waits sleep
+    is woken at once instead of after the other jobs' time slices. The kernel's real-time throttle
+    (95 % of each second by default) still bounds a node that spins. Where the policy is refused the
+    node says so and runs on as an ordinary process.
+    """
+    tune_interpreter()
+    if args.cpu is not None:
+        pin_to_cpu(args.cpu)
+    if args.nice is not None:
+        try:
+            os.setpriority(os.PRIO_PROCESS, 0, args.nice)
+        except OSError as error:
+            report(f"nice {args.nice} refused ({error}): running at {os.getpriority(os.PRIO_PROCESS, 0)}")
+    if args.rt_priority is not None:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.rt_priority))
+        except OSError as error:
+            report(f"SCHED_FIFO priority {args.rt_priority} refused ({error}): running unprioritised")
 
 
 class Children:

@@ -4,14 +4,17 @@
     .venv/bin/python -m tests.benchmarks.bench_loop --quick    # lockstep 0.5 s, realtime 2 s per variant
 
 - **lockstep**: closed-loop periods per second of wall clock, emulator and runtime in two processes
-  (target ≥ 5000/s). The emulator reports where its wall clock went: waiting for the command (bus +
-  runtime) or simulating the drive (services.plants.PMSMDrive.step + the truth message), so the rate
-  the bus and runtime alone would allow (periods / wait time) is reported beside the real one.
+  (target ≥ 5000/s), with and without the truth channel, and over Zenoh's low-latency transport.
+  The emulator reports where its wall clock went: waiting for the command (bus + runtime) or
+  simulating the drive (services.plants.PMSMDrive.step), so the rate the bus and runtime alone would
+  allow (periods / wait time) is reported beside the real one.
 - **realtime** at T_s = 0.5 ms (2 kHz): the fraction of periods whose command missed its deadline
   (one period after the measurement; target ≤ 0.1 %) and the p99 measurement-to-command latency seen
   by the emulator (target < 300 µs), for each variant of VARIANTS: express publishers, busy-wait
-  pacing, the channel handler instead of the callback, CPU affinity, and all of them. A period the
-  emulator itself starts more than T_s/2 late (its physics or the OS) is an overrun, counted apart.
+  pacing, the channel handler instead of the callback, CPU affinity, a 0.1 ms GIL switch interval,
+  the low-latency transport, nice −15, SCHED_FIFO (alone, with express, with the channel), and all
+  of them. A period the emulator itself starts more than T_s/2 late (its physics or the OS) is an
+  overrun, counted apart.
 
 The controller is the shipped paper-a-empsc when the store holds it, else a short-horizon EMPSC
 compiled into a scratch store (its look-up is cheaper, which flatters nothing but the runtime's share).
@@ -42,6 +45,15 @@ DRIVE = "bench"
 #: Bounds of the waits (s).
 READY_TIMEOUT_S = 120.0
 RUN_TIMEOUT_S = 900.0
+#: name -> (emulator options, runtime options) of the lockstep runs.
+LOCKSTEP_VARIANTS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
+    "with truth": ((), ()),
+    "without truth": (("--no-truth",), ()),
+    "with truth, low-latency transport": (("--zenoh-low-latency",), ("--zenoh-low-latency",)),
+}
+QUICK_LOCKSTEP = ("with truth",)
+#: SCHED_FIFO priority of the variants that ask for one (both nodes).
+RT_PRIORITY = "50"
 #: name -> (emulator options, runtime options, environment of both). Two cores here: the emulator on
 #: CPU 0, the runtime on CPU 1. The last variant shortens Python's GIL switch interval from 5 ms to
 #: 0.1 ms in both nodes.
@@ -52,15 +64,28 @@ VARIANTS: dict[str, tuple[tuple[str, ...], tuple[str, ...], dict[str, str]]] = {
     "channel handler (runtime)": ((), ("--handler", "channel"), {}),
     "channel handler (emulator, polled)": (("--handler", "channel"), (), {}),
     "cpu affinity": (("--cpu", "0"), ("--cpu", "1"), {}),
-    "all of them": (
-        ("--express", "--busy-wait", "--cpu", "0"),
-        ("--express", "--handler", "channel", "--cpu", "1"),
+    "GIL switch interval 0.1 ms": ((), (), {ENV_SWITCH_INTERVAL: "0.0001"}),
+    "low-latency transport": (("--zenoh-low-latency",), ("--zenoh-low-latency",), {}),
+    "nice -15": (("--nice", "-15"), ("--nice", "-15"), {}),
+    "SCHED_FIFO": (("--rt-priority", RT_PRIORITY), ("--rt-priority", RT_PRIORITY), {}),
+    "SCHED_FIFO + express": (
+        ("--rt-priority", RT_PRIORITY, "--express"),
+        ("--rt-priority", RT_PRIORITY, "--express"),
         {},
     ),
-    "GIL switch interval 0.1 ms": ((), (), {ENV_SWITCH_INTERVAL: "0.0001"}),
+    "SCHED_FIFO + channel (runtime)": (
+        ("--rt-priority", RT_PRIORITY),
+        ("--rt-priority", RT_PRIORITY, "--handler", "channel"),
+        {},
+    ),
+    "all of them": (
+        ("--express", "--busy-wait", "--cpu", "0", "--rt-priority", RT_PRIORITY),
+        ("--express", "--handler", "channel", "--cpu", "1", "--rt-priority", RT_PRIORITY),
+        {},
+    ),
 }
 #: The quick run (a smoke test inside the test suite) tries only these, to stay short.
-QUICK_VARIANTS = ("baseline (callback, sleep pacing)", "GIL switch interval 0.1 ms")
+QUICK_VARIANTS = ("baseline (callback, sleep pacing)", "SCHED_FIFO")
 
 
 def _controller(scratch: pathlib.Path) -> tuple[pathlib.Path, str]:
@@ -140,10 +165,11 @@ def run_loop(
 
 
 def _lockstep(
-    folder: pathlib.Path, store: pathlib.Path, controller: str, seconds: float, truth: bool
+    folder: pathlib.Path, store: pathlib.Path, controller: str, seconds: float, variant: tuple
 ) -> dict:
-    args = ("--mode", "lockstep", "--duration", str(seconds), *(() if truth else ("--no-truth",)))
-    s = run_loop(folder, store, controller, args, (), None)
+    emulator_args, runtime_args = variant
+    args = ("--mode", "lockstep", "--duration", str(seconds), *emulator_args)
+    s = run_loop(folder, store, controller, args, runtime_args, None)
     return {
         "periods": s["period"],
         "wall_s": s["wall_s"],
@@ -197,11 +223,10 @@ def main(quick: bool = False) -> dict:
             "lockstep": {},
             "realtime": {},
         }
-        for truth in (True,) if quick else (True, False):
-            name = "with truth" if truth else "without truth"
-            results["lockstep"][name] = _lockstep(
-                scratch / f"lockstep-{truth}", store, controller, lockstep_s, truth
-            )
+        lockstep = {k: v for k, v in LOCKSTEP_VARIANTS.items() if not quick or k in QUICK_LOCKSTEP}
+        for index, (name, variant) in enumerate(lockstep.items()):
+            folder = scratch / f"lockstep-{index}"
+            results["lockstep"][name] = _lockstep(folder, store, controller, lockstep_s, variant)
             print(f"lockstep {name}: {json.dumps(results['lockstep'][name])}", flush=True)
         variants = {k: v for k, v in VARIANTS.items() if not quick or k in QUICK_VARIANTS}
         for index, (name, (emulator_args, runtime_args, env)) in enumerate(variants.items()):
