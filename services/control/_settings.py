@@ -41,7 +41,10 @@ ESO_BANDWIDTH_HZ = 50.0
 ONLINE_QP_EPS = 1e-12
 #: piqp's iteration limit per QP.
 ONLINE_QP_MAX_ITER = 200
-#: Slack below which the polish treats a constraint as active.
-POLISH_ACTIVE_SLACK = 1e-6
+#: Slacks below which the polish treats a constraint as active, tried in turn until one active set
+#: gives a KKT point: piqp can stop with an active row at up to ~3e-5 of slack where the cost is flat
+#: along it (u_c, weighted by 2B² ≈ 0.016). Trying more sets is safe: a strictly convex QP has one KKT
+#: point, and every candidate is checked against the KKT conditions before it is returned.
+POLISH_ACTIVE_SLACKS = (1e-6, 1e-5, 1e-4, 1e-3)
 #: Violation of primal feasibility or of multiplier signs the polished solution may show.
 POLISH_KKT_TOL = 1e-10

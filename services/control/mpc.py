@@ -28,7 +28,7 @@ from ._settings import (
     ESO_BANDWIDTH_HZ,
     ONLINE_QP_EPS,
     ONLINE_QP_MAX_ITER,
-    POLISH_ACTIVE_SLACK,
+    POLISH_ACTIVE_SLACKS,
     POLISH_KKT_TOL,
 )
 from .base import SpeedSample
@@ -51,10 +51,11 @@ class OnlineQP:
     """z*(σ) of an MPQP solved by piqp's dense interface, polished on its active set.
 
     An interior-point solution stays a little inside every constraint, so near a weakly active one
-    it can be off by ~1e-6 even at tight tolerances. The polish takes the rows piqp holds at
-    (nearly) zero slack as equalities, solves that equality-constrained QP exactly, and keeps the
-    result when it is primal feasible with non-negative multipliers, i.e. satisfies the KKT
-    conditions of the inequality QP; otherwise piqp's own solution is returned.
+    it can be off by ~1e-6 even at tight tolerances (3e-5 seen along the flat u_c direction). The
+    polish takes the rows piqp holds at nearly zero slack (POLISH_ACTIVE_SLACKS, smallest first) as
+    equalities, solves that equality-constrained QP exactly, and keeps the first result that is
+    primal feasible with non-negative multipliers, i.e. satisfies the KKT conditions of the
+    inequality QP; otherwise piqp's own solution is returned.
     None when piqp does not report a solution.
     """
 
@@ -84,17 +85,31 @@ class OnlineQP:
 
     def _polish(self, z: np.ndarray, c: np.ndarray, h_u: np.ndarray) -> np.ndarray:
         p = self.problem
-        active = np.flatnonzero(h_u - p.A @ z <= POLISH_ACTIVE_SLACK)
+        slack = h_u - p.A @ z
+        tried: set[tuple[int, ...]] = set()
+        for threshold in POLISH_ACTIVE_SLACKS:
+            active = tuple(np.flatnonzero(slack <= threshold))
+            if active in tried:
+                continue
+            tried.add(active)
+            polished = self._kkt_point(list(active), c, h_u)
+            if polished is not None:
+                return polished
+        return z
+
+    def _kkt_point(self, active: list[int], c: np.ndarray, h_u: np.ndarray) -> np.ndarray | None:
+        """The minimiser with ``active`` rows as equalities, if it is the QP's KKT point; else None."""
+        p = self.problem
         G = p.A[active]
         n, m = p.nz, len(active)
         kkt = np.block([[p.H, G.T], [G, np.zeros((m, m))]])
         try:
             solution = np.linalg.solve(kkt, np.r_[-c, h_u[active]])
-        except np.linalg.LinAlgError:  # dependent active rows (LICQ fails): keep piqp's answer
-            return z
+        except np.linalg.LinAlgError:  # dependent active rows (LICQ fails)
+            return None
         z_polished, multipliers = solution[:n], solution[n:]
         feasible = np.all(p.A @ z_polished <= h_u + POLISH_KKT_TOL)
-        return z_polished if feasible and np.all(multipliers >= -POLISH_KKT_TOL) else z
+        return z_polished if feasible and np.all(multipliers >= -POLISH_KKT_TOL) else None
 
 
 class _MPCSpeedController:

@@ -169,3 +169,18 @@ def test_explicit_constructor_compiles_the_law_the_online_controller_solves():
         u_a, u_b = compiled.update(a, 150.0), online.update(b, 150.0)
         assert u_a == pytest.approx(u_b, abs=1e-5)
         a, b = plant_a.step(u_a), plant_b.step(u_b)
+
+
+def test_online_qp_polishes_a_bound_piqp_leaves_3e_5_inside():
+    # σ from the 1200 rpm Table 5 run: piqp stops with u_c 2.7e-5 above its active lower bound u_c1
+    # (the cost is nearly flat along u_c); the polish must still find the exact KKT point.
+    problem = build_empsc_problem()
+    sigma = np.array([-9.94741332e-04, 1.25663706e02, 1.26082585e02, 1.97941110e-01,
+                      1.10027525e-02, 6.60165148e-02])
+    z = OnlineQP(problem)(sigma)
+    slack = problem.b + problem.B @ sigma - problem.A @ z
+    active = np.flatnonzero(slack <= 1e-9)
+    assert 2 * problem.nz - 1 in active  # the row −u_c ≤ −u_c1
+    z_exact, multipliers = _kkt_solution(problem, sigma, active)
+    assert np.all(multipliers >= -KKT_TOL)
+    assert z == pytest.approx(z_exact, abs=KKT_TOL)
