@@ -146,12 +146,11 @@ def facets_by_ascent(A: np.ndarray, b: np.ndarray, center: np.ndarray) -> list[F
     status, points = _irredundant(A, beta, REDUNDANCY_TOL, _RADIUS_CAP,
                                   _ASCENT_ITERATIONS_PER_ROW * A.shape[0] + _ASCENT_ITERATIONS)
     rows = np.flatnonzero(status == 1)
-    points = _facet_centres(A, beta, rows, points, _CENTRE_ITERATIONS)
-    found = []
-    for i in rows:
-        slack = beta - A @ points[i]
-        slack[i] = np.inf
-        found.append(Facet(int(i), center + points[i], float(slack.min())))
+    points = _facet_centres(A, beta, rows, points, _CENTRE_ITERATIONS)[rows]
+    slack = beta[None, :] - points @ A.T
+    slack[np.arange(rows.size), rows] = np.inf
+    radii = slack.min(axis=1, initial=np.inf)
+    found = [Facet(int(i), center + point, float(r)) for i, point, r in zip(rows, points, radii, strict=True)]
     failed = np.flatnonzero(status < 0)
     if failed.size:
         found.extend(facets(A, b, failed))

@@ -46,6 +46,15 @@ _COVER_BLOCK_ENTRIES = 500_000
 _INFEASIBLE = -1
 #: Perturbed tries from a point whose identified active set gives a lower-dimensional region.
 _PERTURB_TRIES = 5
+#: Decimals of a facet's unit normal and offset in the index of facet hyperplanes. Two regions that
+#: share a facet compute its hyperplane from different laws, equal to far more digits than this.
+_PLANE_DECIMALS = 6
+
+
+def _plane_keys(A: np.ndarray, b: np.ndarray) -> list[bytes]:
+    """Hash keys of the hyperplanes a_iᵀs = b_i (unit rows), rounded to ``_PLANE_DECIMALS``."""
+    rounded = np.round(np.hstack([A, b[:, None]]), _PLANE_DECIMALS) + 0.0  # + 0.0 folds −0.0 into 0.0
+    return [row.tobytes() for row in rounded]
 
 
 def _law_key(law: ActiveSetLaw) -> bytes:
@@ -111,6 +120,9 @@ class _Explorer:
         self.regions_of_law: dict[bytes, list[int]] = {}
         self.rng = np.random.default_rng(0)
         self._facet_points: dict[int, list[np.ndarray]] = {}
+        # Regions by the hyperplanes of their facets: the region across a facet has the same hyperplane,
+        # with the opposite normal, among its own, which finds it without testing every region.
+        self._regions_of_plane: dict[bytes, list[int]] = {}
         self._support_verdicts: dict[tuple[bytes, float], bool] = {}
 
     # -- limits and progress -------------------------------------------------------------------
@@ -187,15 +199,22 @@ class _Explorer:
         self.region_of_active[active] = number
         self.regions_of_law.setdefault(key, []).append(number)
         self._facet_points[number] = [f.point for f in found]
+        for key in _plane_keys(region.A, region.b):
+            self._regions_of_plane.setdefault(key, []).append(number)
         for j in range(rows.size):
             self.queue.append((number, j))
         self._check_limits()
         self._report()
         return number
 
-    def _region_at(self, s: np.ndarray, guess: tuple[int, ...] | None) -> int | None:
+    def _region_at(self, s: np.ndarray, guess: tuple[int, ...] | None,
+                   plane: bytes | None = None) -> int | None:
         """The region containing s, built if new; ``_INFEASIBLE`` when the point solve (its
-        infeasibility confirmed by an LP) finds no z at s; None when no region could be identified."""
+        infeasibility confirmed by an LP) finds no z at s; None when no region could be identified.
+
+        ``guess`` is a likely active set at s, ``plane`` the key of a facet hyperplane near s (the
+        regions having it as a facet are tested before all others).
+        """
         if guess is not None:
             known = self.region_of_active.get(guess)
             if known is not None and self._contains(known, s):
@@ -206,6 +225,9 @@ class _Explorer:
                     built = self._build(guess, interior=s, law=law)
                     if built is not None and self._contains(built, s):
                         return built
+        for candidate in self._regions_of_plane.get(plane, ()):
+            if self._contains(candidate, s):
+                return candidate
         known = self._locate(s)
         if known is not None:
             return known
@@ -240,12 +262,13 @@ class _Explorer:
             return
         active = set(region.law.active)
         guess = tuple(sorted(active | {index})) if kind == 0 else tuple(sorted(active - {index}))
+        opposite = _plane_keys(-normal[None, :], -region.b[row:row + 1])[0]
         for step in _STEPS:
             s = point + step * normal
             if not self._in_parameter_set(s):
                 self.boundary.append((normal, float(region.b[row])))
                 return
-            neighbour = self._region_at(s, guess)
+            neighbour = self._region_at(s, guess, opposite)
             # piqp may "solve" a QP that is infeasible by less than its tolerance, leaving no region
             # to identify: then the LP decides (an infeasible verdict was already LP-confirmed).
             if neighbour == _INFEASIBLE or (neighbour is None and not is_feasible(self.problem, s)):
