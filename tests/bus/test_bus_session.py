@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 
 import zenoh
 
-from services.bus import peer_config, resolve_config
+from services.bus import add_zenoh_arguments, config_from_args, peer_config, resolve_config
 from tests.bus.processes import free_port, wait_for
 
 #: Messages each listener must receive, and its bound on the wait (s).
@@ -56,3 +57,13 @@ def test_three_peers_form_a_mesh_without_router_or_multicast(processes):
 def test_a_session_opens_with_the_default_config():
     with zenoh.open(peer_config(port=free_port())) as session:
         assert str(session.zid())
+
+
+def test_low_latency_option_sets_the_transport_and_turns_qos_off():
+    parser = argparse.ArgumentParser()
+    add_zenoh_arguments(parser)
+    config = config_from_args(parser.parse_args(["--zenoh-port", "7125", "--zenoh-low-latency"]))
+    assert json.loads(config.get_json("transport/unicast/lowlatency")) is True
+    assert json.loads(config.get_json("transport/unicast/qos/enabled")) is False
+    plain = config_from_args(parser.parse_args(["--zenoh-port", "7125"]))
+    assert json.loads(plain.get_json("transport/unicast/lowlatency")) is False
