@@ -42,6 +42,31 @@ def linprog(
 
     Returns None unless HiGHS reports an optimum (infeasible, unbounded or failed).
     """
+    solution = _solve(cost, A_ub, b_ub, lower, upper, A_eq, b_eq)
+    return None if solution is None else np.array(solution.col_value)
+
+
+def linprog_with_duals(
+    cost: np.ndarray, A_ub: np.ndarray, b_ub: np.ndarray, lower: np.ndarray, upper: np.ndarray
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """As :func:`linprog` (inequalities only), with the rows' multipliers y ≥ 0 of the optimum:
+    cost + A_ubᵀ y = 0 on the free columns, as the minimiser's Lagrangian reads."""
+    solution = _solve(cost, A_ub, b_ub, lower, upper, None, None)
+    if solution is None:
+        return None
+    # HiGHS reports ∂(optimal cost)/∂b_ub, which is −y for rows A_ub x ≤ b_ub.
+    return np.array(solution.col_value), -np.array(solution.row_dual)
+
+
+def _solve(
+    cost: np.ndarray,
+    A_ub: np.ndarray,
+    b_ub: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    A_eq: np.ndarray | None,
+    b_eq: np.ndarray | None,
+) -> highspy.HighsSolution | None:
     n = cost.size
     rows = A_ub if A_eq is None else np.vstack([A_ub, A_eq])
     row_lower = np.full(A_ub.shape[0], -_INF)
@@ -70,4 +95,4 @@ def linprog(
     solver.run()
     if solver.getModelStatus() != highspy.HighsModelStatus.kOptimal:
         return None
-    return np.array(solver.getSolution().col_value)
+    return solver.getSolution()

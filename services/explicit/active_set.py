@@ -51,6 +51,10 @@ class ActiveSetAlgebra:
         self.Hinv_A = scipy.linalg.cho_solve(self._chol, problem.A.T)  # H⁻¹ Aᵀ, (nz, m)
         self.Hinv_f = scipy.linalg.cho_solve(self._chol, problem.f)
         self.Hinv_F = scipy.linalg.cho_solve(self._chol, problem.F)
+        # Every product of an active set's law is a slice of these: A H⁻¹ Aᵀ, A H⁻¹ F, A H⁻¹ f.
+        self._A_Hinv_A = problem.A @ self.Hinv_A
+        self._A_Hinv_F = problem.A @ self.Hinv_F
+        self._A_Hinv_f = problem.A @ self.Hinv_f
 
     def independent(self, active: tuple[int, ...]) -> bool:
         """LICQ: the active rows of A are linearly independent."""
@@ -68,21 +72,26 @@ class ActiveSetAlgebra:
         mask = np.ones(p.m, dtype=bool)
         mask[idx] = False
         inactive = np.flatnonzero(mask)
+        # With S = A H⁻¹ A_𝒜ᵀ, the primal rows are A_𝒩 K − B_𝒩 = −(A H⁻¹ F)_𝒩 − S_𝒩 L − B_𝒩, and alike for k.
         if idx:
-            A_a = p.A[idx]
-            M = A_a @ self.Hinv_A[:, idx]
-            L = -np.linalg.solve(M, p.B[idx] + A_a @ self.Hinv_F)
-            l = -np.linalg.solve(M, p.b[idx] + A_a @ self.Hinv_f)
+            S = self._A_Hinv_A[:, idx]
+            M = S[idx]
+            L = -np.linalg.solve(M, p.B[idx] + self._A_Hinv_F[idx])
+            l = -np.linalg.solve(M, p.b[idx] + self._A_Hinv_f[idx])
             K = -self.Hinv_F - self.Hinv_A[:, idx] @ L
             k = -self.Hinv_f - self.Hinv_A[:, idx] @ l
+            S_n = S[inactive]
+            primal_A = -self._A_Hinv_F[inactive] - S_n @ L - p.B[inactive]
+            primal_b = p.b[inactive] + self._A_Hinv_f[inactive] + S_n @ l
         else:
             L = np.zeros((0, p.ntheta))
             l = np.zeros(0)
             K = -self.Hinv_F
             k = -self.Hinv_f
-        A_n = p.A[inactive]
-        rows_A = np.vstack([A_n @ K - p.B[inactive], -L])
-        rows_b = np.concatenate([p.b[inactive] - A_n @ k, l])
+            primal_A = -self._A_Hinv_F - p.B
+            primal_b = p.b + self._A_Hinv_f
+        rows_A = np.vstack([primal_A, -L])
+        rows_b = np.concatenate([primal_b, l])
         row_kind = np.concatenate([np.zeros(inactive.size, dtype=int), np.ones(len(idx), dtype=int)])
         row_index = np.concatenate([inactive, np.array(idx, dtype=int)])
         return ActiveSetLaw(tuple(idx), K, k, L, l, rows_A, rows_b, row_kind, row_index)

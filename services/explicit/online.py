@@ -5,12 +5,14 @@ from __future__ import annotations
 import numpy as np
 import piqp
 
-from ._lp import linprog
+from ._lp import linprog_with_duals
 from ._settings import FEASIBILITY_TOL
 from .problem import MPQP
 
 #: piqp tolerances for point solves; tight, because the active set is read off the solution.
 PIQP_EPS = 1e-11
+#: Largest |wᵀA| of a kept Farkas certificate, relative to Σ w_i max_j |A_ij|.
+_CERTIFICATE_TOL = 1e-12
 
 
 class PointSolver:
@@ -19,6 +21,7 @@ class PointSolver:
     def __init__(self, problem: MPQP) -> None:
         self.problem = problem
         self._solver: piqp.DenseSolver | None = None
+        self.feasible = FeasibilityTest(problem)
 
     def __call__(self, theta: np.ndarray) -> np.ndarray | None:
         """The optimiser z*(θ), or None when the QP is infeasible at θ."""
@@ -46,7 +49,7 @@ class PointSolver:
         # feasible set, and on badly scaled rows (MPQP1 has right-hand sides of 1e7) a false
         # "infeasible" would cut the feasible set short. An LP decides; an unsolved z from a feasible QP
         # is still returned, since the exploration checks every region it builds from it.
-        if is_feasible(p, theta):
+        if self.feasible(theta):
             return np.array(self._solver.result.x)
         return None
 
@@ -57,10 +60,54 @@ def is_feasible(p: MPQP, theta: np.ndarray) -> bool:
     Each row is first divided by the norm of (A_i, b_i + B_iθ), so the slack t is relative to that row
     alone: MPQP1 mixes rows of order 1 with right-hand sides of 1e7.
     """
+    return _feasibility_lp(p, theta)[0]
+
+
+def _row_scales(p: MPQP, rhs: np.ndarray) -> np.ndarray:
+    scale = np.sqrt(np.sum(p.A**2, axis=1) + rhs**2)
+    return np.where(scale > 0, scale, 1.0)
+
+
+def _feasibility_lp(p: MPQP, theta: np.ndarray) -> tuple[bool, np.ndarray | None]:
+    """The verdict of :func:`is_feasible` and, when infeasible, the LP's row multipliers y
+    (y ≥ 0, Σ y = 1, yᵀ(A_i / scale_i) = 0), a Farkas certificate; None when the LP failed."""
     n = p.nz
     rhs = p.b + p.B @ theta
-    scale = np.sqrt(np.sum(p.A**2, axis=1) + rhs**2)
-    scale = np.where(scale > 0, scale, 1.0)
-    x = linprog(np.r_[np.zeros(n), 1.0], np.hstack([p.A / scale[:, None], -np.ones((p.m, 1))]),
-                rhs / scale, np.r_[np.full(n, -np.inf), -1.0], np.full(n + 1, np.inf))
-    return x is not None and x[-1] <= FEASIBILITY_TOL
+    scale = _row_scales(p, rhs)
+    rows = np.hstack([p.A / scale[:, None], -np.ones((p.m, 1))])
+    result = linprog_with_duals(np.r_[np.zeros(n), 1.0], rows, rhs / scale, np.r_[np.full(n, -np.inf), -1.0],
+                                np.full(n + 1, np.inf))
+    if result is None:
+        return False, None
+    x, y = result
+    if x[-1] <= FEASIBILITY_TOL:
+        return True, None
+    return False, np.maximum(y, 0.0) / scale
+
+
+class FeasibilityTest:
+    """:func:`is_feasible` for one problem, which remembers the Farkas certificates of its LPs.
+
+    A certificate w ≥ 0 with wᵀA = 0 bounds the LP of every θ from below: with the row scales s(θ),
+    t*(θ) ≥ −wᵀ(b + Bθ) / wᵀs(θ). Where that bound exceeds ``FEASIBILITY_TOL`` the LP's verdict is
+    "infeasible" without solving it; near one facet of the feasible set many points share a certificate.
+    """
+
+    def __init__(self, problem: MPQP) -> None:
+        self.problem = problem
+        self._certificates = np.zeros((0, problem.m))
+
+    def __call__(self, theta: np.ndarray) -> bool:
+        p = self.problem
+        if self._certificates.shape[0]:
+            rhs = p.b + p.B @ theta
+            bound = -(self._certificates @ rhs) / (self._certificates @ _row_scales(p, rhs))
+            if np.any(bound > FEASIBILITY_TOL):
+                return False
+        feasible, w = _feasibility_lp(p, theta)
+        if w is not None:
+            # Kept only when wᵀA vanishes to rounding, since the bound holds for every z only then.
+            residual = np.abs(w @ p.A).max(initial=0.0)
+            if residual <= _CERTIFICATE_TOL * float(np.abs(w) @ np.abs(p.A).max(axis=1, initial=0.0)):
+                self._certificates = np.vstack([self._certificates, w])
+        return feasible

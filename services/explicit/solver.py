@@ -26,7 +26,7 @@ from ._settings import FACET_STEP, MEMBERSHIP_TOL, RADIUS_TOL, SolverSettings
 from .active_set import ActiveSetAlgebra, ActiveSetLaw
 from .errors import InfeasibleProblemError, InvalidProblemError, RegionLimitExceeded, TimeLimitExceeded
 from .law import ExplicitLaw
-from .online import PointSolver, is_feasible
+from .online import PointSolver
 from .problem import MPQP
 from .region import CriticalRegion
 
@@ -123,6 +123,7 @@ class _Explorer:
         # Regions by the hyperplanes of their facets: the region across a facet has the same hyperplane,
         # with the opposite normal, among its own, which finds it without testing every region.
         self._regions_of_plane: dict[bytes, list[int]] = {}
+        self._opposite_planes: dict[int, list[bytes]] = {}
         self._support_verdicts: dict[tuple[bytes, float], bool] = {}
 
     # -- limits and progress -------------------------------------------------------------------
@@ -201,6 +202,7 @@ class _Explorer:
         self._facet_points[number] = [f.point for f in found]
         for key in _plane_keys(region.A, region.b):
             self._regions_of_plane.setdefault(key, []).append(number)
+        self._opposite_planes[number] = _plane_keys(-region.A, -region.b)
         for j in range(rows.size):
             self.queue.append((number, j))
         self._check_limits()
@@ -262,7 +264,7 @@ class _Explorer:
             return
         active = set(region.law.active)
         guess = tuple(sorted(active | {index})) if kind == 0 else tuple(sorted(active - {index}))
-        opposite = _plane_keys(-normal[None, :], -region.b[row:row + 1])[0]
+        opposite = self._opposite_planes[number][row]
         for step in _STEPS:
             s = point + step * normal
             if not self._in_parameter_set(s):
@@ -271,7 +273,7 @@ class _Explorer:
             neighbour = self._region_at(s, guess, opposite)
             # piqp may "solve" a QP that is infeasible by less than its tolerance, leaving no region
             # to identify: then the LP decides (an infeasible verdict was already LP-confirmed).
-            if neighbour == _INFEASIBLE or (neighbour is None and not is_feasible(self.problem, s)):
+            if neighbour == _INFEASIBLE or (neighbour is None and not self.point_solver.feasible(s)):
                 self.boundary.append((normal, float(region.b[row])))
                 return
             if neighbour is None:
