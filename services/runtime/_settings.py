@@ -10,10 +10,11 @@ NODE_NAME = "runtime"
 DEFAULT_SPEED_RPM = 2000.0
 #: How often the node publishes its status when nothing changes (s of wall clock).
 STATUS_PERIOD_S = 0.25
-#: Latency histograms (services.runtime.process.LatencyHistogram, both nodes): 1 µs bins up to 50 ms,
-#: and the quantiles the statuses report (p50, p99).
-LATENCY_BIN_NS = 1000
-LATENCY_BINS = 50_000
+#: Latency histograms (services.runtime.process.LatencyHistogram, both nodes): 2 µs bins up to 20 ms,
+#: and the quantiles the statuses report (p50, p99). Reading the percentiles costs ~35 µs with 10⁴
+#: bins and ~300 µs with 5·10⁴, a pause a status must not put into the loop.
+LATENCY_BIN_NS = 2000
+LATENCY_BINS = 10_000
 LATENCY_QUANTILES = (0.5, 0.99)
 #: How long the main thread sleeps between status checks (s).
 TICK_S = 0.05
