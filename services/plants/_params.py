@@ -111,24 +111,26 @@ class RippleConfig:
     gain_a, gain_b: relative gain errors of the two current sensors; they unbalance the true currents,
         which gives torque at order 2, paper A (46).
 
-    The defaults are the calibration of issue 3, frozen (``python -m services.plants.calibration``):
-    back-EMF harmonics e_5, e_7, e_11, e_13 = 6 %, 3.6 %, 1.5 %, 0.9 % (ψ_n = e_n / n), cogging 5 mNm and
-    2 mNm (5.2 % and 2.1 % of rated torque), sensor offsets +20 mA and −12 mA, gain errors ±1 %. With the
-    PI baseline at 2000 rpm (steady window 1–3 s, seeds 0 and 1) they give TRF 40.9 % (target 37.5 %),
-    THD 3.4 % (target 21.1 %) and SR 2.0 rpm on the FOAW speed, 1.7 rpm true (target 21 rpm). THD and SR
-    are far off and cannot be reached with plausible amplitudes: see services/plants/calibration.py.
+    The defaults are the calibration of issue 3, frozen (``python -m services.plants.calibration``,
+    re-run on 16 Dec 2026 for the drive with F = 6e-5 Nm·s/rad; the first calibration predates that
+    correction): back-EMF harmonics e_5, e_7, e_11, e_13 = 4 %, 2.4 %, 1 %, 0.6 % (ψ_n = e_n / n),
+    cogging 1.25 mNm and 0.5 mNm (1.3 % and 0.5 % of rated torque), sensor offsets +60 mA and −36 mA
+    (0.6 % of a ±10 A range), gain errors ±3 %. With the PI baseline at 2000 rpm (steady window 1–3 s,
+    seeds 0 and 1) they give TRF 37.3 % (target 37.5 %), THD 22.2 % (target 21.1 %), both within ±15 %,
+    and SR 1.06 rpm on the FOAW speed, 0.71 rpm true (target 21 rpm), which no plausible amplitude
+    reaches: see services/plants/calibration.py.
     """
 
-    T_cog_6: float = 5.0e-3
-    T_cog_12: float = 2.0e-3
-    psi_5: float = 0.060 / 5
-    psi_7: float = 0.036 / 7
-    psi_11: float = 0.015 / 11
-    psi_13: float = 0.009 / 13
-    offset_a: float = 0.020
-    offset_b: float = -0.012
-    gain_a: float = 0.010
-    gain_b: float = -0.010
+    T_cog_6: float = 1.25e-3
+    T_cog_12: float = 0.5e-3
+    psi_5: float = 0.040 / 5
+    psi_7: float = 0.024 / 7
+    psi_11: float = 0.010 / 11
+    psi_13: float = 0.006 / 13
+    offset_a: float = 0.060
+    offset_b: float = -0.036
+    gain_a: float = 0.030
+    gain_b: float = -0.030
 
     @classmethod
     def none(cls) -> RippleConfig:

@@ -19,30 +19,33 @@ Causes are scaled by three factors on fixed shapes (per unit of the factor):
 
 Plausibility caps bound each factor (PLAUSIBLE_MAX): back-EMF harmonics of a few percent, cogging of a
 few percent of rated torque, offsets below 1 % of a ±10 A sensor range. Inside the caps the search
-puts TRF within tolerance and then keeps the most ripple (:func:`rank`); THD and SR are reported, not
-fitted, because neither can be reached inside the caps together with TRF.
+puts TRF and THD within tolerance (:func:`rank`); SR is reported, not fitted, because no cause inside
+the caps reaches it.
 
-Result (run of 14 Dec 2026, 100 grid points × 2 seeds, about 20 min on 2 loaded cores), frozen as the
-defaults of RippleConfig, with the FOAW window of DriveConfig at 80 samples:
+Result (run of 16 Dec 2026, 100 grid points × 2 seeds, about 10 min on 2 loaded cores, with the
+drive's F = 6e-5 Nm·s/rad), frozen as the defaults of RippleConfig, with the FOAW window of
+DriveConfig at 80 samples:
 
 =============================  =========  ==========  ============  ==================
 PI at 2000 rpm                 SR (rpm)   true SR     TRF (%)       THD (%)
 =============================  =========  ==========  ============  ==================
 paper A, Table 5               21         –           37.5          21.1
-ideal drive (no ripple)        1.84       1.63        33.9          0.06
-chosen (flux 6 %, cog 5 mNm,   2.03       1.72        40.9 (+9 %)   3.40
-offsets 20/−12 mA, gain ±1 %)
+ideal drive (no ripple)        0.71       0.54        19.7          0.53
+chosen (flux 4 %, cog 1.25     1.06       0.71        37.3 (−1 %)   22.2 (+5 %)
+mNm, offsets 60/−36 mA,
+gain ±3 %)
 =============================  =========  ==========  ============  ==================
 
-Why SR and THD cannot be met:
+The first calibration (14 Dec) ran before the drive's friction was corrected from Table 2's 6e-4 to
+6e-5 Nm·s/rad; with 6e-4 the unloaded phase current was ten times larger, which had kept THD at
+3.4 %. It was re-run once for the corrected drive, and is frozen again.
 
-- SR. The PI's K_p = ω_c J / K_t = 4.3 A per rad/s turns any measured-speed ripple above a few Hz into
-  i_q ripple, and so into torque ripple: about 29 % TRF per rpm of measured ripple. 21 rpm of measured
-  ripple would cost some 600 % TRF. The SR probe measures it: sensor offsets of 0.5 A and 1 A give
-  SR 12 rpm at TRF 206–208 % (12 rpm is where FOAW falls back to one-sample windows, 2 quanta/T_s).
-- THD. Only the flux harmonics put harmonics of f_e into the phase current, and the 1000 Hz current
-  loop rejects most of them: e_5 = 6 % at the cap gives THD 3.4 %, and THD grows about linearly with
-  the flux harmonics. 21 % would need back-EMF harmonics near 40 % of the fundamental.
+Why SR cannot be met:
+
+- The PI's K_p = ω_c J / K_t = 4.3 A per rad/s turns any measured-speed ripple above a few Hz into
+  i_q ripple, and so into torque ripple. The SR probe measures it: sensor offsets of 0.25, 0.5 and
+  1 A, 3 to 12 times the plausible cap, give SR 2.0, 3.5 and 18 rpm at TRF 76, 156 and 608 %.
+  21 rpm of measured ripple is out of reach of any drive whose TRF is near 37.5 %.
 
 This module depends on services.control (controller, metrics, runner), which itself depends on the
 plants; it is therefore not imported by :mod:`services.plants`.
@@ -123,16 +126,16 @@ def miss(result: dict[str, float], key: str) -> float:
     return abs(result[key] / TARGETS[key] - 1.0)
 
 
-def rank(factors: tuple[float, float, float], result: dict[str, float]) -> tuple[bool, float, float]:
-    """Sort key, best first: TRF within tolerance, then the most flux, then the most of the other causes.
+def rank(factors: tuple[float, float, float], result: dict[str, float]) -> tuple[bool, float, float, float]:
+    """Sort key, best first: TRF and THD both within tolerance, then the smaller sum of their misses,
+    then the most flux and the most of the other causes (the most physical ripple for the PDOB).
 
-    THD rises with the flux harmonics alone and stays far below its target inside the caps, and SR does
-    not move at all (see the module docstring), so neither can be fitted. The rule then keeps the most
-    physical ripple the TRF target allows: that is what the PDOB of paper A is there to remove.
+    SR does not move with any plausible cause (see the module docstring), so it is not fitted.
     """
     flux, cogging, sensors = factors
     others = cogging / PLAUSIBLE_MAX["cogging"] + sensors / PLAUSIBLE_MAX["sensors"]
-    return (miss(result, "TRF") > TOLERANCE, -flux, -others)
+    trf, thd = miss(result, "TRF"), miss(result, "THD")
+    return (max(trf, thd) > TOLERANCE, trf + thd, -flux, -others)
 
 
 def _evaluate_factors(factors: tuple[float, float, float]) -> tuple[tuple[float, float, float], dict]:

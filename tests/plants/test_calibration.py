@@ -27,19 +27,22 @@ def test_zero_factors_are_the_ideal_drive() -> None:
     assert all(v == 0.0 for v in vars(r).values())
 
 
-def test_rank_puts_trf_within_tolerance_first_then_most_ripple() -> None:
-    good = {"TRF": TARGETS["TRF"] * (1 + 0.5 * TOLERANCE)}
-    bad = {"TRF": TARGETS["TRF"] * (1 + 2 * TOLERANCE)}
+def test_rank_puts_trf_and_thd_within_tolerance_first_then_the_closest_then_most_ripple() -> None:
+    def result(trf_miss: float, thd_miss: float) -> dict:
+        return {"TRF": TARGETS["TRF"] * (1 + trf_miss), "THD": TARGETS["THD"] * (1 + thd_miss)}
+
+    close, near, off = result(0.01, 0.02), result(0.1, 0.1), result(0.01, 2 * TOLERANCE)
     most = (PLAUSIBLE_MAX["flux"], PLAUSIBLE_MAX["cogging"], PLAUSIBLE_MAX["sensors"])
     less = (PLAUSIBLE_MAX["flux"], 0.0, PLAUSIBLE_MAX["sensors"])
-    ordered = sorted([(most, bad), (less, good), (most, good)], key=lambda fr: rank(*fr))
-    assert ordered == [(most, good), (less, good), (most, bad)]
+    ordered = sorted([(most, off), (less, near), (most, close), (less, close)], key=lambda fr: rank(*fr))
+    assert ordered == [(most, close), (less, close), (less, near), (most, off)]
 
 
 @pytest.mark.slow
-def test_frozen_defaults_keep_the_calibrated_trf() -> None:
+def test_frozen_defaults_keep_the_calibrated_trf_and_thd() -> None:
     from services.plants import RippleConfig
     from services.plants.calibration import evaluate, miss
 
     result = evaluate(RippleConfig())
     assert miss(result, "TRF") <= TOLERANCE
+    assert miss(result, "THD") <= TOLERANCE
