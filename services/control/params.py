@@ -115,8 +115,12 @@ PAPER_A = PaperAParameters()
 #: 300 Hz) the lag of the FOAW speed estimate turns their adaptation unstable; the orders table of
 #: tests/benchmarks/bench_empsc_tuning.py measures both.
 TUNED_HARMONICS = (1, 2)
-#: R = r_weight·I of the tuned EMPSC, chosen once on the 2000 rpm calibration scenario by
-#: tests/benchmarks/bench_empsc_tuning.py (the README gives its table) and then used at every speed.
+#: R = r_weight·I of the tuned EMPSC, chosen once on the 2000 rpm calibration scenario and then used
+#: at every speed: the smallest R of the sweep of tests/benchmarks/bench_empsc_tuning.py (the README
+#: gives its table) whose step from standstill has no overshoot (true speed ≤ 1 rpm above the
+#: reference). Smaller R raises the loop's gain on the quantised FOAW speed: R = 0.01 (paper A) gives
+#: 6.5 A·s/rad, 1.5 times the PI's K_p, and the loop chatters; larger R lowers the ripple further but
+#: lets a load pull the speed down further (the sweep's dip column).
 TUNED_R_WEIGHT = 0.2
 #: Our EMPSC: paper A's parameters but for R and the PDOB's orders (see the two constants above).
 TUNED_EMPSC = dataclasses.replace(PAPER_A, r_weight=TUNED_R_WEIGHT, harmonics=TUNED_HARMONICS)
