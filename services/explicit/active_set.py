@@ -76,8 +76,9 @@ class ActiveSetAlgebra:
         if idx:
             S = self._A_Hinv_A[:, idx]
             M = S[idx]
-            L = -np.linalg.solve(M, p.B[idx] + self._A_Hinv_F[idx])
-            l = -np.linalg.solve(M, p.b[idx] + self._A_Hinv_f[idx])
+            Ll = -np.linalg.solve(M, np.column_stack([p.B[idx] + self._A_Hinv_F[idx],
+                                                      p.b[idx] + self._A_Hinv_f[idx]]))
+            L, l = Ll[:, :-1], Ll[:, -1]
             K = -self.Hinv_F - self.Hinv_A[:, idx] @ L
             k = -self.Hinv_f - self.Hinv_A[:, idx] @ l
             S_n = S[inactive]

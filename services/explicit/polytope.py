@@ -61,11 +61,16 @@ def unique_rows(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     Of parallel rows with the same normal the tightest is kept.
     """
     order = np.argsort(b, kind="stable")
-    keys = np.round(A[order], 12) + 0.0  # + 0.0 folds −0.0 into 0.0, so equal rows hash alike
-    first: dict[bytes, int] = {}
-    for position, key in zip(order.tolist(), keys, strict=True):
-        first.setdefault(key.tobytes(), position)
-    return np.array(sorted(first.values()), dtype=int)
+    rounded = np.round(A[order], 12) + 0.0  # + 0.0 folds −0.0 into 0.0, so equal rows compare alike
+    # Equal rounded normals have equal projections on any vector; rows with equal projections are then
+    # compared in full, so a chance coincidence of projections of different normals merges nothing.
+    weights = 1.0 / np.sqrt(np.arange(A.shape[1]) + np.pi)
+    _, first, group = np.unique(rounded @ weights, return_index=True, return_inverse=True)
+    keep = np.zeros(order.size, dtype=bool)
+    keep[first] = True
+    for position in np.flatnonzero(~keep & np.any(rounded != rounded[first[group]], axis=1)):
+        keep[position] = not np.any(keep & np.all(rounded == rounded[position], axis=1))
+    return np.sort(order[keep])
 
 
 def _free(n: int) -> np.ndarray:
@@ -128,9 +133,10 @@ def facets(A: np.ndarray, b: np.ndarray, candidates: np.ndarray | None = None) -
     return found
 
 
-def facets_by_ascent(A: np.ndarray, b: np.ndarray, center: np.ndarray) -> list[Facet]:
+def facets_by_ascent(A: np.ndarray, b: np.ndarray, center: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The facets of a bounded polytope {θ : A θ ≤ b} (unit-norm rows) with a strict interior point c.
 
+    Returns the facets' row indices (ascending) and one point in the relative interior of each.
     Row i is a facet when  max a_iᵀθ  over the other rows exceeds b_i by more than ``REDUNDANCY_TOL``;
     rows are tested in turn and a redundant one leaves the system, so that of two rows on one facet one stays.
     That LP is decided by a primal active-set ascent from c (compiled, see :func:`_ascend`), which stops
@@ -141,20 +147,24 @@ def facets_by_ascent(A: np.ndarray, b: np.ndarray, center: np.ndarray) -> list[F
     """
     beta = b - A @ center
     if np.any(beta <= 0):
-        return facets(A, b)
+        return _as_arrays(facets(A, b), A.shape[1])
     A = np.ascontiguousarray(A, dtype=float)
     status, points = _irredundant(A, beta, REDUNDANCY_TOL, _RADIUS_CAP,
                                   _ASCENT_ITERATIONS_PER_ROW * A.shape[0] + _ASCENT_ITERATIONS)
     rows = np.flatnonzero(status == 1)
-    points = _facet_centres(A, beta, rows, points, _CENTRE_ITERATIONS)[rows]
-    slack = beta[None, :] - points @ A.T
-    slack[np.arange(rows.size), rows] = np.inf
-    radii = slack.min(axis=1, initial=np.inf)
-    found = [Facet(int(i), center + point, float(r)) for i, point, r in zip(rows, points, radii, strict=True)]
+    points = center + _facet_centres(A, beta, rows, points, _CENTRE_ITERATIONS)[rows]
     failed = np.flatnonzero(status < 0)
     if failed.size:
-        found.extend(facets(A, b, failed))
-    return found
+        more_rows, more_points = _as_arrays(facets(A, b, failed), A.shape[1])
+        order = np.argsort(np.r_[rows, more_rows], kind="stable")
+        rows, points = np.r_[rows, more_rows][order], np.vstack([points, more_points])[order]
+    return rows, points
+
+
+def _as_arrays(found: list[Facet], n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Row indices and points of a list of facets."""
+    return (np.array([f.row for f in found], dtype=int),
+            np.array([f.point for f in found]).reshape(len(found), n))
 
 
 def analytic_center(A: np.ndarray, b: np.ndarray, start: np.ndarray, iterations: int = 5) -> np.ndarray:

@@ -119,7 +119,7 @@ class _Explorer:
         self.region_of_active: dict[tuple[int, ...], int] = {}
         self.regions_of_law: dict[bytes, list[int]] = {}
         self.rng = np.random.default_rng(0)
-        self._facet_points: dict[int, list[np.ndarray]] = {}
+        self._facet_points: dict[int, np.ndarray] = {}
         # Regions by the hyperplanes of their facets: the region across a facet has the same hyperplane,
         # with the opposite normal, among its own, which finds it without testing every region.
         self._regions_of_plane: dict[bytes, list[int]] = {}
@@ -190,16 +190,15 @@ class _Explorer:
         # Rows that the parameter box alone implies cannot be facets; skipping them saves LPs.
         box_max = np.abs(A).sum(axis=1)
         candidates = np.flatnonzero((box_max > b - 1e-12) | (kind == 2))
-        found = polytope.facets_by_ascent(A[candidates], b[candidates], center)
-        found = [polytope.Facet(int(candidates[f.row]), f.point, f.radius) for f in found]
-        rows = np.array([f.row for f in found], dtype=int)
+        facet_rows, facet_points = polytope.facets_by_ascent(A[candidates], b[candidates], center)
+        rows = candidates[facet_rows]
         region = _Region(law, A[rows], b[rows], kind[rows], index[rows], center, radius)
         self.regions.append(region)
         number = len(self.regions) - 1
         self.rows.append(region.A, region.b, number)
         self.region_of_active[active] = number
         self.regions_of_law.setdefault(key, []).append(number)
-        self._facet_points[number] = [f.point for f in found]
+        self._facet_points[number] = facet_points
         for key in _plane_keys(region.A, region.b):
             self._regions_of_plane.setdefault(key, []).append(number)
         self._opposite_planes[number] = _plane_keys(-region.A, -region.b)
