@@ -57,7 +57,10 @@ TREE_VERTEX_TOL = 1e-9
 TREE_CLIP_LP_DEPTH = 1e-6
 #: Eigenvalue of the Gram matrix of the tight unit rows shared by two vertices above which a direction
 #: counts as constrained; two vertices whose shared rows have rank nθ − 1 by this test span an edge.
-TREE_EDGE_RANK_TOL = 1e-12
+TREE_EDGE_RANK_TOL = 1e-14
+#: A clipped piece is enumerated afresh by Qhull once its points outnumber this multiple of its vertex
+#: count at the last enumeration (boundary points that are no vertices accumulate on ill-conditioned pieces).
+TREE_REENUMERATE_GROWTH = 2.0
 #: Facet hyperplanes (unit normals, scaled units) whose coefficients agree to this are one split candidate.
 TREE_PLANE_TOL = 1e-9
 #: Slack of the feasible-set test in C exported in single precision (scaled units): float rounding of θ

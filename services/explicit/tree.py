@@ -12,6 +12,7 @@ test and the affine laws for the single-point fast path behind ``law(theta)``.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -25,6 +26,7 @@ from ._settings import (
     TREE_FEASIBLE_ROW_TOL,
     TREE_OVERLAP_RADIUS,
     TREE_PLANE_TOL,
+    TREE_REENUMERATE_GROWTH,
     TREE_VERTEX_TOL,
 )
 from .polytope import chebyshev, normalise
@@ -271,8 +273,9 @@ def _compile_locate(tree: SearchTree) -> Callable[[Sequence[float]], int]:
 class _Piece:
     """The part of one region inside the current node's cell, in scaled coordinates.
 
-    ``vertices`` holds every vertex of the piece, and possibly a few more of its boundary points (see
-    :func:`_clip`); ``tight[i, j]`` says that row j of (A, b) holds with equality at vertices[i].
+    ``vertices`` holds every vertex of the piece, and possibly more of its boundary points (see
+    :func:`_edges`); ``tight[i, j]`` says that row j of (A, b) holds with equality at vertices[i].
+    ``enumerated`` is the number of vertices when they were last enumerated by Qhull.
     """
 
     region: int
@@ -282,6 +285,13 @@ class _Piece:
     vertices: np.ndarray
     tight: np.ndarray
     planes: np.ndarray
+    enumerated: int
+
+
+def _enumerated(A: np.ndarray, b: np.ndarray, centre: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices of {A s ≤ b} (unit rows) around the interior point ``centre``, and their tight rows."""
+    vertices = _polytope_vertices(A, b, centre)
+    return _unique_points(vertices, np.abs(vertices @ A.T - b) <= TREE_VERTEX_TOL)
 
 
 def _polytope_vertices(A: np.ndarray, b: np.ndarray, centre: np.ndarray) -> np.ndarray:
@@ -316,15 +326,38 @@ def _unique_points(points: np.ndarray, tight: np.ndarray) -> tuple[np.ndarray, n
     return points[order[starts]], np.logical_or.reduceat(tight[order], starts, axis=0)
 
 
+def _edges(piece: _Piece, inner: np.ndarray, outer: np.ndarray) -> np.ndarray:
+    """Which of the point pairs (inner[i], outer[i]), each sharing ≥ nθ − 1 tight rows, span an edge.
+
+    Two vertices of a polytope in R^n are joined by an edge exactly when their common tight rows have
+    rank n − 1. A vertex with exactly n tight rows (a simple one) has them independent, so any n − 1
+    of them are too: a pair with a simple end needs no rank test. That settles most pairs, and, more
+    importantly, it settles them without a numerical rank: the solver's regions have facets at angles
+    of 1e-6 and less, whose Gram eigenvalues (~1e-12) no threshold tells from dependent rows'. Only
+    pairs of two degenerate points get the test, and it errs towards "edge": a non-edge only adds a
+    boundary point that is no vertex, which is harmless, as the points are only used for the extremes
+    of linear functions over the piece; a missed edge loses a vertex, and with it a part of the piece.
+    """
+    n = piece.A.shape[1]
+    edge = np.ones(inner.size, dtype=bool)
+    if n == 1:
+        return edge
+    counts = piece.tight.sum(axis=1)
+    doubt = np.flatnonzero((counts[inner] > n) & (counts[outer] > n))
+    if doubt.size:
+        # rank(A_S) ≥ n − 1 exactly when the Gram matrix A_Sᵀ A_S has at most one zero eigenvalue.
+        common = (piece.tight[inner[doubt]] & piece.tight[outer[doubt]]).astype(float)
+        outer_products = (piece.A[:, :, None] * piece.A[:, None, :]).reshape(piece.A.shape[0], -1)
+        gram = (common @ outer_products).reshape(-1, n, n)
+        edge[doubt] = np.linalg.eigvalsh(gram)[:, 1] > TREE_EDGE_RANK_TOL
+    return edge
+
+
 def _clip(piece: _Piece, a: np.ndarray, c: float) -> _Piece | None:
     """piece ∩ {aᵀs ≤ c}, or None when that part has no interior.
 
     The new vertices are found without vertex enumeration: they are the old vertices on the kept side
-    and the crossings of the plane with the edges between a kept and a cut vertex. Two vertices of a
-    polytope in R^n are joined by an edge exactly when their common tight rows have rank n − 1. Where
-    the rank test is in doubt it errs towards "edge": a non-edge only adds a boundary point that is no
-    vertex, which is harmless, because the pieces' points are only used for the extremes of linear
-    functions, and those are attained at vertices.
+    and the crossings of the plane with the edges between a kept and a cut vertex (see :func:`_edges`).
     """
     slack = piece.vertices @ a - c
     depth = -float(slack.min())
@@ -345,22 +378,26 @@ def _clip(piece: _Piece, a: np.ndarray, c: float) -> _Piece | None:
     shared = piece.tight[kept].astype(np.float32) @ piece.tight[cut].T.astype(np.float32)
     i, j = np.nonzero(shared >= a.size - 1)
     inner, outer = np.flatnonzero(kept)[i], np.flatnonzero(cut)[j]
-    if a.size > 1 and inner.size:
-        # An edge needs n − 1 *independent* shared rows: at a degenerate vertex many rows are tight and
-        # dependent, and the pairs they join are mostly not edges. rank(A_S) ≥ n − 1 exactly when the
-        # Gram matrix A_Sᵀ A_S has at most one zero eigenvalue.
-        common = (piece.tight[inner] & piece.tight[outer]).astype(float)
-        outer_products = (piece.A[:, :, None] * piece.A[:, None, :]).reshape(piece.A.shape[0], -1)
-        gram = (common @ outer_products).reshape(-1, a.size, a.size)
-        edge = np.linalg.eigvalsh(gram)[:, 1] > TREE_EDGE_RANK_TOL
-        inner, outer = inner[edge], outer[edge]
+    edge = _edges(piece, inner, outer)
+    inner, outer = inner[edge], outer[edge]
     weight = (slack[inner] / (slack[inner] - slack[outer]))[:, None]
     crossings = piece.vertices[inner] + weight * (piece.vertices[outer] - piece.vertices[inner])
     points = np.vstack([piece.vertices[kept], piece.vertices[on], crossings])
     tight = np.vstack([piece.tight[kept], piece.tight[on], piece.tight[inner] & piece.tight[outer]])
     on_plane = np.concatenate([np.zeros(kept.sum(), bool), np.ones(on.sum() + inner.size, bool)])
     points, tight = _unique_points(points, np.hstack([tight, on_plane[:, None]]))
-    return _Piece(piece.region, piece.law, A, b, points, tight, piece.planes)
+    enumerated = piece.enumerated
+    if points.shape[0] > TREE_REENUMERATE_GROWTH * enumerated:
+        # Where the region's rows are nearly dependent, "tight to 1e-9" does not put a point on their
+        # common face, and pairs that share tight rows but span no edge add boundary points that are
+        # no vertices; clip after clip they multiply (MPQP1 #12: 1626 points for 61 vertices). Qhull
+        # then enumerates the vertices afresh, around the Chebyshev centre.
+        centre, radius = chebyshev(A, b)
+        if centre is None or radius <= RADIUS_TOL:
+            return None
+        points, tight = _enumerated(A, b, centre)
+        enumerated = points.shape[0]
+    return _Piece(piece.region, piece.law, A, b, points, tight, piece.planes, enumerated)
 
 
 def _canonical_planes(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -472,6 +509,41 @@ def _region_interior_point(A: np.ndarray, b: np.ndarray, index: int, hint: np.nd
     return centre
 
 
+def _settle(pieces: list[_Piece]) -> list[_Piece]:
+    """The pieces with interior (Chebyshev radius above RADIUS_TOL), their vertices enumerated by Qhull."""
+    settled = []
+    for piece in pieces:
+        centre, radius = chebyshev(piece.A, piece.b)
+        if centre is not None and radius > RADIUS_TOL:
+            vertices, tight = _enumerated(piece.A, piece.b, centre)
+            settled.append(_Piece(piece.region, piece.law, piece.A, piece.b, vertices, tight, piece.planes,
+                                  vertices.shape[0]))
+    return settled
+
+
+def _overlap_law(pieces: list[_Piece]) -> int:
+    """The law of a cell that no facet splits although its (settled) pieces have several laws.
+
+    Then the pieces overlap. Where two regions' copies of a shared facet differ in the last digits,
+    the overlap is thin, and the laws agree there to that accuracy, the optimiser being continuous: the
+    law of the thickest piece serves. A thicker overlap (Chebyshev radius of an intersection above
+    TREE_OVERLAP_RADIUS) means the regions do not form a partition, and is an error.
+    """
+    radius = [chebyshev(p.A, p.b)[1] for p in pieces]
+    for i, j in itertools.combinations(range(len(pieces)), 2):
+        first, second = pieces[i], pieces[j]
+        if first.law == second.law:
+            continue
+        _, overlap = chebyshev(np.vstack([first.A, second.A]), np.concatenate([first.b, second.b]))
+        if overlap > TREE_OVERLAP_RADIUS:
+            raise ValueError(
+                f"regions {first.region} and {second.region} (laws {first.law} and {second.law}) overlap "
+                f"in a set of Chebyshev radius {overlap:.2g} (scaled units); the regions do not form a "
+                "partition"
+            )
+    return pieces[int(np.argmax(radius))].law
+
+
 def build_tree(
     region_A: Sequence[np.ndarray],
     region_b: Sequence[np.ndarray],
@@ -542,14 +614,13 @@ def build_tree(
     bounds = np.concatenate([[0], np.cumsum(row_counts)])
     pieces = []
     for r, (A, b) in enumerate(scaled):
-        vertices = _polytope_vertices(A, b, (interior[r] - centre) / half)
-        vertices, tight = _unique_points(vertices, np.abs(vertices @ A.T - b) <= TREE_VERTEX_TOL)
+        vertices, tight = _enumerated(A, b, (interior[r] - centre) / half)
         # A facet holds at least nθ vertices; redundant rows (touching at most a lower face) are
         # dropped from the candidates, which the solver's irredundant regions never have anyway.
         on_row = np.abs(vertices @ A.T - b) <= RADIUS_TOL
         facet = np.count_nonzero(on_row, axis=0) >= ntheta
         planes = np.unique(plane_of_row[bounds[r]:bounds[r + 1]][facet])
-        pieces.append(_Piece(r, int(law_of_region[r]), A, b, vertices, tight, planes))
+        pieces.append(_Piece(r, int(law_of_region[r]), A, b, vertices, tight, planes, len(vertices)))
     # Wherever two laws meet in a cell they meet across a facet shared by regions of the two laws,
     # and it has pieces on both of its sides; so those facets are scored first, and the others (on
     # the boundary of F, between regions of one law) only where none of them splits the cell, which
@@ -595,12 +666,13 @@ def build_tree(
     root = [0]
     depth = 0
     done = 0
-    # (pieces, planes used on the path, parent's child slot, depth of this node)
-    stack: list[tuple[list[_Piece], frozenset[int], list[int], int, int]] = [
-        (pieces, frozenset(), root, 0, 0)
+    # (pieces, planes used on the path, parent's child slot, its side, depth of this node, whether
+    # the pieces were enumerated afresh because no facet split them)
+    stack: list[tuple[list[_Piece], frozenset[int], list[int], int, int, bool]] = [
+        (pieces, frozenset(), root, 0, 0, False)
     ]
     while stack:
-        node_pieces, used, slot, side, level = stack.pop()
+        node_pieces, used, slot, side, level, settled = stack.pop()
         node_pieces.sort(key=lambda p: p.law)
         laws = {p.law for p in node_pieces}
         plane = -1
@@ -610,24 +682,22 @@ def build_tree(
             plane = _score(node_pieces, candidates[separating[candidates]], normals, offsets)
             if plane < 0:
                 plane = _score(node_pieces, candidates[~separating[candidates]], normals, offsets)
+            if plane < 0 and not settled:
+                # No facet splits the cell, so by their points every piece lies inside every other.
+                # Pieces of a partition cannot, unless their points are wrong or a piece is a sliver
+                # that no clip has found thin: so the pieces are enumerated afresh, by LP and Qhull,
+                # the slivers dropped, and the cell tried again.
+                stack.append((_settle(node_pieces) or node_pieces[:1], used, slot, side, level, True))
+                continue
             if plane < 0:
-                # No facet splits the cell, so every piece lies inside every other: they are one
-                # polytope, claimed by several laws. A thin one is the overlap of two regions whose
-                # shared facet the solver computed twice, slightly differently; there the laws agree
-                # to that accuracy, as the optimiser is continuous, and either serves.
-                _, radius = chebyshev(node_pieces[0].A, node_pieces[0].b)
-                if radius > TREE_OVERLAP_RADIUS:
-                    raise ValueError(
-                        f"regions of laws {sorted(laws)} overlap in a set of Chebyshev radius "
-                        f"{radius:.2g} (scaled units); the regions do not form a partition"
-                    )
+                laws = {_overlap_law(node_pieces)}
         if plane < 0:
             depth = max(depth, level + leaf(node_pieces, min(laws), slot, side))
         else:
             split = _split(node_pieces, plane, normals, offsets)
             if not split.left or not split.right:
                 # Only slivers crossed the plane: the cell does not really split, so retry without it.
-                stack.append((split.left or split.right, used | {plane}, slot, side, level))
+                stack.append((split.left or split.right, used | {plane}, slot, side, level, settled))
                 continue
             node = len(node_normal)
             slot[side] = node
@@ -639,8 +709,8 @@ def build_tree(
             pair = [0, 0]
             children.append(pair)
             used_here = used | {plane}
-            stack.append((split.right, used_here, pair, 1, level + 1))
-            stack.append((split.left, used_here, pair, 0, level + 1))
+            stack.append((split.right, used_here, pair, 1, level + 1, False))
+            stack.append((split.left, used_here, pair, 0, level + 1, False))
         done += 1
         if progress is not None:
             progress(done, len(stack))
