@@ -18,7 +18,7 @@ from services.control.pdob import (
     regressor,
 )
 from services.control.pi import PISpeedController
-from services.plants import LoadProfile, PMSMDrive
+from services.plants import LoadProfile, PMSMDrive, RippleConfig
 
 from .speed_plant import SpeedPlant
 
@@ -163,7 +163,9 @@ def test_carried_current_is_the_mean_of_a_first_order_response(delay_fraction, b
 def test_on_the_drive_the_carried_current_beats_the_end_sample_and_the_command():
     # The emulated drive (PI current loop, delay, voltage limit): ī of (24') against the true mean i_q
     # over each period, through a step to 2000 rpm (full current, then the voltage limit) and a load.
-    drive, pi = PMSMDrive(seed=0, load=LoadProfile(0.1, 0.25, None)), PISpeedController()
+    # Ideal current sensors: their offset and gain errors are common to every estimate from samples.
+    drive = PMSMDrive(ripple=RippleConfig.none(), seed=0, load=LoadProfile(0.1, 0.25, None))
+    pi = PISpeedController()
     drive.reset()
     sample, ref = drive.sample, 2000 / RPM_PER_RAD_S
     weight = carried_current_weight(PAPER_A.T_s, PAPER_A.T_s_current, PAPER_A.current_bandwidth_hz)
