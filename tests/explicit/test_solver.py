@@ -147,3 +147,52 @@ def test_feasible_set_keeps_only_supporting_facets() -> None:
     assert feasible.sum() > 50
     np.testing.assert_array_equal(in_F, feasible)
     np.testing.assert_array_equal(in_region, feasible)
+
+
+@pytest.mark.parametrize("ntheta", [2, 5, 8])
+def test_facets_by_ascent_give_the_polytope(ntheta: int) -> None:
+    """The compiled facet ascent against LPs: the facet rows alone define the same polytope, every
+    dropped row is redundant by LP, and each facet point lies on its row strictly inside the others.
+    A row repeated from another source (the same hyperplane) must keep exactly one of the two."""
+    from services.explicit import polytope
+
+    rng = np.random.default_rng(ntheta)
+    for _ in range(20):
+        normals = rng.standard_normal((6 * ntheta, ntheta))
+        A = np.vstack([np.eye(ntheta), -np.eye(ntheta), normals / np.linalg.norm(normals, axis=1)[:, None]])
+        b = np.r_[np.ones(2 * ntheta), rng.uniform(0.2, 1.5, normals.shape[0])]
+        facet = max(f.row for f in polytope.facets(A, b))
+        A, b = np.vstack([A, A[facet]]), np.r_[b, b[facet]]  # one facet's hyperplane twice
+        A[[facet, -2]], b[[facet, -2]] = A[[-2, facet]], b[[-2, facet]]  # the copies are the last two rows
+        centre, radius = polytope.chebyshev(A, b)
+        assert radius > 1e-3
+        rows, points = polytope.facets_by_ascent(A, b, centre)
+        assert not ({A.shape[0] - 2, A.shape[0] - 1} <= set(rows.tolist()))
+        reference = {f.row for f in polytope.facets(A, b)}
+        # the LP finds both copies of the repeated facet; the ascent one of them
+        assert {A.shape[0] - 2, A.shape[0] - 1} <= reference
+        assert reference - set(rows.tolist()) in ({A.shape[0] - 2}, {A.shape[0] - 1})
+        for i in np.setdiff1d(np.arange(A.shape[0]), rows):
+            # a negative Chebyshev radius: no point of the facet rows' polytope has a_iᵀθ ≥ b_i + 1e-7
+            _, depth = polytope.chebyshev(np.vstack([A[rows], -A[i]]), np.r_[b[rows], -b[i] - 1e-7])
+            assert depth < 0, f"row {i} cuts the polytope of the facet rows"
+        for i, point in zip(rows, points, strict=True):
+            slack = b - A @ point
+            assert abs(slack[i]) < 1e-12
+            others = np.delete(slack, [i, A.shape[0] - 1 if i == A.shape[0] - 2 else A.shape[0] - 2])
+            assert others.min() > 0
+
+
+def test_feasibility_certificates_agree_with_the_lp() -> None:
+    """Verdicts from remembered Farkas certificates equal the feasibility LP's at every point."""
+    from services.explicit.online import FeasibilityTest, is_feasible
+
+    # z ≤ θ₁ − 1, z ≥ −1, z ≤ 1 − θ₂: feasible for θ₁ ≥ 0 and θ₂ ≤ 2, a quarter of the box [−3, 3]².
+    problem = MPQP([[2.0]], [0.0], [[0.0, 0.0]], [[1.0], [-1.0], [1.0]], [-1.0, 1.0, 1.0],
+                   [[1.0, 0.0], [0.0, 0.0], [0.0, -1.0]], [-3.0, -3.0], [3.0, 3.0])
+    test = FeasibilityTest(problem)
+    thetas = np.random.default_rng(2).uniform(-3, 3, (300, 2))
+    verdicts = np.array([test(theta) for theta in thetas])
+    np.testing.assert_array_equal(verdicts, [is_feasible(problem, theta) for theta in thetas])
+    assert 0 < verdicts.sum() < thetas.shape[0]
+    assert test._certificates.shape[0] < 10  # most infeasible verdicts came from a certificate
