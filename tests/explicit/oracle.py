@@ -136,9 +136,12 @@ def kkt_residual(problem, theta: np.ndarray, z: np.ndarray) -> float:
 def _polish(problem, theta: np.ndarray, qp: QPData, z: np.ndarray, lam: np.ndarray) -> np.ndarray:
     """Solve the KKT equations exactly on candidate active sets read from piqp's z and multipliers.
 
-    Candidates: rows whose multiplier exceeds their slack (complementarity), and rows within
-    ``ACTIVE_SLACK`` or 1e-5 of active. A candidate replaces z only when its KKT residual
-    (:func:`kkt_residual`) is smaller than z's own, so polishing never makes the answer worse.
+    Candidates: rows whose multiplier exceeds their slack (complementarity), rows within
+    ``ACTIVE_SLACK`` or 1e-5 of active, and the k rows of least slack for k = 1 … nz. The last catch
+    piqp's answers on rows with 1e7 right-hand sides, where its relative tolerance leaves an active
+    row slack by ~1e-3 along a flat direction of H (MPQP1 #50: z off by 4.6e-4). A candidate replaces
+    z only when its KKT residual (:func:`kkt_residual`) is smaller than z's own, so polishing never
+    makes the answer worse.
     """
     if not qp.G.shape[0]:
         return np.linalg.solve(qp.H, -qp.q)
@@ -148,6 +151,8 @@ def _polish(problem, theta: np.ndarray, qp: QPData, z: np.ndarray, lam: np.ndarr
     best, best_residual = z, kkt_residual(problem, theta, z)
     candidates = {tuple(np.flatnonzero(lam * scale > np.maximum(slack, 0.0)))}
     candidates |= {tuple(np.flatnonzero(slack <= tol)) for tol in (ACTIVE_SLACK, 1e-5)}
+    order = np.argsort(slack, kind="stable")
+    candidates |= {tuple(np.sort(order[:k])) for k in range(1, min(nz, order.size) + 1)}
     for active in candidates:
         active = np.array(active, dtype=int)
         GA = qp.G[active]
