@@ -72,3 +72,10 @@ TREE_FEASIBLE_ROW_TOL = 1e-6
 #: Chebyshev radius (scaled units) up to which a set claimed by regions of several laws is taken for
 #: the solver's rounding of a shared facet, and located to one of them; a larger one is an error.
 TREE_OVERLAP_RADIUS = 1e-4
+#: Generated Python evaluator: a hyperplane term whose reach over the parameter box is below this
+#: fraction of the row's total reach is left out, as the solver's rounding of an exact zero (EMPSC
+#: N_p = 8: 2012 such terms, all below 2e-16, while the smallest real term reaches 3e-6).
+EVAL_DROP_TOL = 1e-12
+#: Generated Python evaluator: rows of F that differ by at most this over the box (scaled units, well
+#: below MEMBERSHIP_TOL) are first tested as one row, and exactly only when that test fails.
+EVAL_GROUP_TOL = 1e-10

@@ -9,15 +9,20 @@ from __future__ import annotations
 
 import pathlib
 import re
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
-from ._settings import C_FLOAT_MEMBERSHIP_TOL, MEMBERSHIP_TOL
-from .tree import SearchTree, law_arrays, split_bounds
+from ._settings import C_FLOAT_MEMBERSHIP_TOL, EVAL_DROP_TOL, EVAL_GROUP_TOL, MEMBERSHIP_TOL
+from .tree import SearchTree, _affine, law_arrays, split_bounds
 
 _IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 #: Numbers per line of an initialiser, to keep the files readable in a diff.
 _PER_LINE = 6
+#: Tree levels written as nested if/else in one generated Python function; a deeper subtree becomes a
+#: function of its own (the parser allows 100 indentation levels).
+_NESTED_DEPTH = 64
 
 
 def _literal_formatter(float_type: str):
@@ -226,3 +231,212 @@ int {name}_evaluate(const {real} *theta, {real} *out)
     h_path.write_text(header, encoding="ascii")
     c_path.write_text("".join(parts), encoding="ascii")
     return h_path, c_path
+
+
+# ----------------------------------------------------------------------------------------------------
+# Python: the single-point evaluator
+# ----------------------------------------------------------------------------------------------------
+
+
+def _box_extremes(A: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """Largest value of each term A_ij θ_j over lower ≤ θ ≤ upper (inf where the box is open)."""
+    with np.errstate(invalid="ignore"):
+        extremes = np.maximum(A * lower, A * upper)
+    return np.where(A == 0.0, 0.0, extremes)
+
+
+def _significant(A: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """Mask of the terms of each row of A kept in the generated Python.
+
+    A term whose reach over the box, |A_ij| max |θ_j|, is at most EVAL_DROP_TOL of its row's total
+    reach is the solver's rounding of an exact zero; leaving it out moves the plane by less than that
+    fraction of its range over the box. A row that reaches an open side of the box keeps every term.
+    """
+    reach = np.abs(A) * np.maximum(np.abs(lower), np.abs(upper))
+    total = reach.sum(axis=1, keepdims=True)
+    return (A != 0.0) & ~((reach <= EVAL_DROP_TOL * total) & np.isfinite(total))
+
+
+def _conditions(A: np.ndarray, c: np.ndarray, keep: np.ndarray) -> list[str]:
+    """Source of  A_i θ ≤ c_i  over the locals t0 … t(nθ−1) for each row, its kept terms only.
+
+    Each row is divided by its largest |A_ik|, so θ_k enters without a product: one multiplication
+    less per plane, in a descent that does little else.
+    """
+    sources = []
+    for a, bound, terms in zip(A.tolist(), c.tolist(), keep.tolist(), strict=True):
+        kept = [j for j, keep_j in enumerate(terms) if keep_j]
+        k = max(kept, key=lambda j: abs(a[j]))
+        scale = abs(a[k])
+        rest = " + ".join(f"{a[j] / scale!r} * t{j}" for j in kept if j != k)
+        limit = bound / scale
+        if a[k] > 0:
+            sources.append(f"t{k} + {rest} <= {limit!r}" if rest else f"t{k} <= {limit!r}")
+        else:
+            sources.append(f"{rest} - t{k} <= {limit!r}" if rest else f"{-limit!r} <= t{k}")
+    return sources
+
+
+@dataclass(frozen=True)
+class FeasibleSetTest:
+    """The test  A_F θ ≤ bound_F  (bound_F = b_F + slack) as both evaluators make it.
+
+    The single-coordinate rows become the box ``lower ≤ θ ≤ upper``. The solver's F repeats facets
+    with coefficients that differ in the last digits (22 copies of u_c1 ≤ u_c2 at N_p = 8), so the
+    other rows are grouped: the rows i that differ from a representative row r by at most
+    e_i ≤ EVAL_GROUP_TOL over the box are tested as one, ``r θ ≤ min_i (bound_i − e_i)``, which implies
+    every row of the group (r keeps only its significant terms). Only a θ that fails it is tested row
+    by row, so the decision is the exact one for every θ, and a θ in F (its slack exceeds e) never
+    takes the slow path.
+
+    Attributes
+    ----------
+    lower, upper: the box, (nθ,), ±inf where F has no row on a coordinate.
+    A, bound: the rows on more than one coordinate.
+    fast_A, fast_bound: one row per group (a group of one is its row, exactly).
+    groups: the rows of each group, indices into A.
+    """
+
+    lower: np.ndarray
+    upper: np.ndarray
+    A: np.ndarray
+    bound: np.ndarray
+    fast_A: np.ndarray
+    fast_bound: np.ndarray
+    groups: tuple[np.ndarray, ...]
+
+    @classmethod
+    def of(cls, A_F: np.ndarray, bound_F: np.ndarray, *, box_only: bool = False) -> FeasibleSetTest:
+        """The test of {θ : A_F θ ≤ bound_F}; ``box_only`` leaves the general rows out (a tree built
+        with the feasible set tests them below its leaves)."""
+        lower, upper, A, bound = split_bounds(A_F, bound_F)
+        if box_only:
+            A, bound = A[:0], bound[:0]
+        fast_A, fast_bound, groups = [], [], []
+        remaining = np.arange(A.shape[0])
+        while remaining.size:
+            first = A[remaining[0]]
+            rep = np.where(_significant(first[None], lower, upper)[0], first, 0.0)
+            excess = _box_extremes(A[remaining] - rep, lower, upper).sum(axis=1)
+            close = excess <= EVAL_GROUP_TOL
+            if not close[0] or np.count_nonzero(close) == 1:
+                # Alone, or not even close to its own significant terms: the row itself, exactly.
+                rep, close = first, remaining == remaining[0]
+            groups.append(remaining[close])
+            fast_A.append(rep)
+            fast_bound.append(float(np.min(bound[remaining[close]] - excess[close]))
+                              if len(groups[-1]) > 1 else float(bound[remaining[0]]))
+            remaining = remaining[~close]
+        ntheta = A_F.shape[1]
+        return cls(lower, upper, A, bound, np.array(fast_A, dtype=float).reshape(-1, ntheta),
+                   np.array(fast_bound, dtype=float), tuple(groups))
+
+    def contains(self, thetas: np.ndarray) -> np.ndarray:
+        """Which rows of ``thetas`` (k, nθ) pass the test; a NaN entry fails it."""
+        inside = np.all((thetas >= self.lower) & (thetas <= self.upper), axis=1)
+        if self.fast_A.size:
+            # An infinite entry, already outside the box, may make inf·0 = NaN in a product here.
+            with np.errstate(invalid="ignore"):
+                passed = np.all(thetas @ self.fast_A.T <= self.fast_bound, axis=1)
+            doubt = np.flatnonzero(inside & ~passed)
+            inside[doubt] = np.all(thetas[doubt] @ self.A.T <= self.bound, axis=1)
+        return inside
+
+    def source(self) -> str:
+        """Statements that ``return None`` unless the locals t0 … t(nθ−1) pass the test."""
+        lower, upper = self.lower.tolist(), self.upper.tolist()
+        intervals = [
+            f"{lo!r} <= t{j}" if hi == np.inf else f"t{j} <= {hi!r}" if lo == -np.inf else
+            f"{lo!r} <= t{j} <= {hi!r}"
+            for j, (lo, hi) in enumerate(zip(lower, upper, strict=True))
+            if np.isfinite(lo) or np.isfinite(hi)
+        ]
+        # ``not (…)`` rejects a NaN, which fails every comparison.
+        lines = [f"    if not ({' and '.join(intervals)}):\n        return None\n"] if intervals else []
+        for rep, fast, group in zip(self.fast_A, self.fast_bound.tolist(), self.groups, strict=True):
+            exact = " and ".join(f"{_affine(self.A[i].tolist())} <= {float(self.bound[i])!r}"
+                                 for i in group.tolist())
+            if group.size == 1:
+                lines.append(f"    if not ({exact}):\n        return None\n")
+            else:
+                first = _conditions(rep[None], np.array([fast]), rep[None] != 0.0)[0]
+                lines.append(f"    if not ({first}):\n        if not ({exact}):\n            return None\n")
+        return "".join(lines)
+
+
+def python_evaluator(source: str) -> Callable[[Sequence[float] | np.ndarray],
+                                              tuple[float, ...] | np.ndarray | None]:
+    """Compile the :func:`python_source` of a law into its single-point function  θ ↦ u  (or None).
+
+    θ may be a list, a tuple or a 1-D ndarray of nθ numbers (an ndarray is read with one ``tolist``,
+    as numpy scalars make Python arithmetic several times slower); a NaN entry counts as outside. A
+    call allocates nothing but Python floats and the result.
+    """
+    namespace = {"ndarray": np.ndarray, "array": np.array}
+    exec(compile(source, "<explicit law>", "exec"), namespace)
+    return namespace["f"]
+
+
+def python_source(
+    tree: SearchTree,
+    laws_K: np.ndarray,
+    laws_k: np.ndarray,
+    A_F: np.ndarray,
+    bound_F: np.ndarray,
+    *,
+    as_array: bool = False,
+) -> str:
+    """Source of the single-point law  f(θ) = K_j θ + k_j, or None when  A_F θ ≤ bound_F  fails.
+
+    ``bound_F`` is b_F plus the slack the caller allows; u is a tuple of floats, or a new 1-D ndarray
+    with ``as_array``; :func:`python_evaluator` compiles the source. It unpacks θ into locals
+    t0 … t(nθ−1), makes the :class:`FeasibleSetTest`, descends the tree as nested ``if``/``else``
+    over :func:`_conditions` and returns the leaf's law written out, every number a literal. Against
+    the previous generator (all 22 rows of F tested, planes with every term, a list turned into an
+    ndarray) this took ``law(σ)`` on EMPSC N_p = 8 from 3.3 to 1.4 µs, the F grouping accounting
+    for most of it, the dropped terms and the division by a coefficient for ~9 % (one loaded core,
+    best of 300 passes).
+    """
+    K, k, A_F, bound_F = law_arrays(tree, laws_K, laws_k, A_F, bound_F)
+    feasible = FeasibleSetTest.of(A_F, bound_F, box_only=tree.outside is not None)
+    coords = ", ".join(f"t{j}" for j in range(tree.ntheta))
+    head = (
+        f"def f(theta):\n    {coords}, = theta.tolist() if isinstance(theta, ndarray) else theta\n"
+        + feasible.source()
+    )
+
+    def leaf(law: int) -> str:
+        if law == tree.outside:
+            return "return None"
+        values = ", ".join(_affine(K[law, i].tolist(), k[law, i]) for i in range(K.shape[1]))
+        return f"return array(({values},))" if as_array else f"return ({values},)"
+
+    conditions = _conditions(tree.normal, tree.offset,
+                             _significant(tree.normal, feasible.lower, feasible.upper))
+    functions: list[str] = []
+
+    def nested(root: int, indent: int) -> list[str]:
+        """The subtree at ``root`` as nested if/else; subtrees deeper than _NESTED_DEPTH become
+        functions of their own, which keeps the nesting within the parser's limit at any depth."""
+        lines: list[str] = []
+        # Pending work, last first: a subtree (node, indentation) or a finished line ("else:").
+        pending: list[tuple[int, int] | str] = [(root, indent)]
+        while pending:
+            item = pending.pop()
+            if isinstance(item, str):
+                lines.append(item)
+                continue
+            node, level = item
+            if node < 0:
+                lines.append("    " * level + leaf(-node - 1))
+            elif level - indent >= _NESTED_DEPTH:
+                functions.append(f"def n{node}({coords}):\n" + "\n".join(nested(node, 1)) + "\n")
+                lines.append("    " * level + f"return n{node}({coords})")
+            else:
+                lines.append("    " * level + f"if {conditions[node]}:")
+                pending += [(int(tree.right[node]), level + 1), "    " * level + "else:",
+                            (int(tree.left[node]), level + 1)]
+        return lines
+
+    body = head + "\n".join(nested(tree.root, 1)) + "\n"
+    return "\n".join(functions) + "\n" + body

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import pathlib
 import time
 from collections.abc import Callable, Sequence
@@ -9,13 +10,15 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from ._settings import LAW_MERGE_TOL, MEMBERSHIP_TOL
-from .codegen import export_c
+from .codegen import FeasibleSetTest, export_c, python_evaluator, python_source
 from .problem import MPQP
 from .region import CriticalRegion
-from .tree import SearchTree, build_tree, point_evaluator
+from .tree import SearchTree, build_tree
 
 #: Version of the law file written by :meth:`ExplicitLaw.to_dict`.
 LAW_FORMAT_VERSION = 1
+#: Points evaluated together by :meth:`ExplicitLaw.evaluate`, so that its temporaries stay in cache.
+_BATCH_CHUNK = 32_768
 
 
 def merge_laws(K: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -82,7 +85,6 @@ class ExplicitLaw:
         self.seconds = seconds
         self.tree_seconds = 0.0
         self._tree = tree
-        self._point: Callable[[list[float]], list[float] | None] | None = None
 
     @property
     def tree(self) -> SearchTree:
@@ -147,31 +149,60 @@ class ExplicitLaw:
 
     # -- evaluation ----------------------------------------------------------------------------
     def __call__(self, theta: Sequence[float] | np.ndarray) -> np.ndarray | None:
-        """The applied law at θ, or None when θ lies outside the feasible set 𝓕 (or is not finite).
+        """The applied law at θ as a new 1-D array, or None when θ lies outside the feasible set 𝓕
+        (or is not finite).
 
-        This is the per-period path of a controller: θ goes to the generated evaluator as a list of
-        floats with no other conversion, and a wrong length is reported by the evaluator's unpacking.
+        The generated evaluator of :attr:`point`, returning an ndarray: about 0.3 µs more per call
+        than :attr:`point`'s tuple. θ may be a list, a tuple or an ndarray of nθ numbers.
         """
-        point = theta.tolist() if isinstance(theta, np.ndarray) else theta
-        if self._point is None:
-            self._point = point_evaluator(self.tree, self.laws_K, self.laws_k, self.A_F,
-                                          self.b_F + MEMBERSHIP_TOL)
         try:
-            out = self._point(point)
+            return self._array_point(theta)
         except ValueError:
-            raise ValueError(f"theta must have {self.problem.ntheta} entries, got {len(point)}") from None
-        return None if out is None else np.array(out)
+            if len(theta) == self.problem.ntheta:
+                raise
+            raise ValueError(f"theta must have {self.problem.ntheta} entries, got {len(theta)}") from None
+
+    @functools.cached_property
+    def point(self) -> Callable[[Sequence[float] | np.ndarray], tuple[float, ...] | None]:
+        """The per-period fast path: a function θ ↦ (u_1, …, u_n_outputs) as a tuple of floats, or None
+        when θ lies outside 𝓕 (or is not finite); θ a list, tuple or ndarray of nθ numbers.
+
+        Python generated for this law and compiled on first use (under a second at N_p = 8): the box
+        test, 𝓕's other rows, the tree as nested if/else and each law written out with its numbers as
+        literals (:func:`~services.explicit.codegen.python_source`). A call allocates Python floats
+        and the result tuple, nothing else. A θ of the wrong length raises ValueError.
+        """
+        return self._evaluator(as_array=False)
+
+    @functools.cached_property
+    def _array_point(self) -> Callable[[Sequence[float] | np.ndarray], np.ndarray | None]:
+        return self._evaluator(as_array=True)
+
+    def _evaluator(self, as_array: bool) -> Callable:
+        return python_evaluator(python_source(self.tree, self.laws_K, self.laws_k, self.A_F,
+                                              self.b_F + MEMBERSHIP_TOL, as_array=as_array))
 
     def evaluate(self, thetas: np.ndarray) -> np.ndarray:
-        """(k, nθ) parameters → (k, n_outputs) applied laws, rows of NaN outside 𝓕."""
+        """(k, nθ) parameters → (k, n_outputs) applied laws, rows of NaN outside 𝓕 (or not finite)."""
         thetas = np.atleast_2d(np.asarray(thetas, dtype=float))
+        if thetas.ndim != 2 or thetas.shape[1] != self.problem.ntheta:
+            raise ValueError(f"thetas must have shape (k, {self.problem.ntheta}), got {thetas.shape}")
         out = np.full((thetas.shape[0], len(self.outputs)), np.nan)
-        inside = np.all(thetas @ self.A_F.T <= self.b_F + MEMBERSHIP_TOL, axis=1)
-        if np.any(inside):
-            points = thetas[inside]
-            law = self.tree.locate_batch(points)
-            out[inside] = np.einsum("kij,kj->ki", self.laws_K[law], points) + self.laws_k[law]
+        tree, feasible = self.tree, self._feasible
+        for start in range(0, thetas.shape[0], _BATCH_CHUNK):
+            block = thetas[start:start + _BATCH_CHUNK]
+            inside = np.flatnonzero(feasible.contains(block))
+            points = block[inside]
+            law = tree.locate_batch(points)
+            if tree.outside is not None:
+                known = law != tree.outside
+                inside, points, law = inside[known], points[known], law[known]
+            out[start + inside] = np.einsum("kij,kj->ki", self.laws_K[law], points) + self.laws_k[law]
         return out
+
+    @functools.cached_property
+    def _feasible(self) -> FeasibleSetTest:
+        return FeasibleSetTest.of(self.A_F, self.b_F + MEMBERSHIP_TOL, box_only=self.tree.outside is not None)
 
     def locate_region(self, theta: np.ndarray) -> int | None:
         """Index of a critical region containing θ (brute force, for tests and diagnostics)."""

@@ -6,15 +6,20 @@
 The law is ``solve(build_empsc_problem(N_p), outputs=APPLIED_OUTPUTS)`` (u_c and U_0, from which
 i_q_ref = U_0 − u_c). At the same σ, taken uniform in the parameter set (u_c1 ≤ u_c2), it measures:
 
-* ``law(σ)``: single-point Python evaluation (tree look-up + affine law), one call per point;
+* ``law(σ)``: single-point Python evaluation (F test, tree look-up, affine law), σ an ndarray row,
+  u a new ndarray: the contract of ``ExplicitLaw.__call__``;
+* ``law.point(σ)``: the same generated evaluator returning u as a tuple of floats;
 * ``daqp.solve``: the online QP from scratch at each σ (q = f + Fσ, h = b + Bσ computed per call);
 * ``daqp.Model``: one workspace, ``update(f, bupper)`` + ``solve()`` per σ (warm-started);
 * ``piqp``: one ``DenseSolver``, ``update(c, h_u)`` + ``solve()`` per σ, default tolerances;
 * ``law.evaluate``: batch evaluation, points per second.
 
-Each timing is the best of ``repeats`` passes over the same points, per point. Every solver's
-applied outputs are compared with the law's (max abs difference). Targets (issue 2 §5): single point
-≥ 4× faster than daqp and piqp; batch ≥ 1e6 points/s. Writes ``out/bench/online_eval.{csv,md,json}``.
+Each timing is the best of ``repeats`` passes over the same points, per point; ``law_speedup`` and
+``point_speedup`` are a method's time over law(σ)'s and law.point(σ)'s in the same run. Every solver's
+applied outputs are compared with the law's (max abs difference). The generated evaluator is built
+(and timed, ``evaluator_seconds``, with its source size) before the timed passes. Targets (issue 2
+§5): single point ≥ 4× faster than daqp and piqp; batch ≥ 1e6 points/s. Writes
+``out/bench/online_eval.{csv,md,json}``.
 """
 
 from __future__ import annotations
@@ -35,7 +40,7 @@ FULL_BATCH = 1_000_000
 QUICK_BATCH = 10_000
 TARGET_RATIO = 4.0
 TARGET_BATCH = 1e6
-COLUMNS = ("method", "us_per_point", "law_speedup", "max_diff", "failures")
+COLUMNS = ("method", "us_per_point", "law_speedup", "point_speedup", "max_diff", "failures")
 
 
 def sample_parameter_set(problem, rng: np.random.Generator, count: int) -> np.ndarray:
@@ -62,6 +67,8 @@ def main(quick: bool = False, *, horizon: int | None = None, n_points: int | Non
 
     from services.control.empsc import APPLIED_OUTPUTS, build_empsc_problem
     from services.explicit import SolverSettings, solve
+    from services.explicit._settings import MEMBERSHIP_TOL
+    from services.explicit.codegen import python_source
 
     N_p = horizon or (QUICK_HORIZON if quick else FULL_HORIZON)
     n_points = n_points or (QUICK_POINTS if quick else FULL_POINTS)
@@ -75,6 +82,11 @@ def main(quick: bool = False, *, horizon: int | None = None, n_points: int | Non
     start = time.perf_counter()
     depth = law.depth  # builds the search tree, so that no timed pass below includes it
     tree_seconds = time.perf_counter() - start
+    source_chars = len(python_source(law.tree, law.laws_K, law.laws_k, law.A_F, law.b_F + MEMBERSHIP_TOL))
+    start = time.perf_counter()
+    law.point(problem.theta_min)  # generates and compiles the evaluator, as the runtime does on load
+    evaluator_seconds = time.perf_counter() - start
+    law(problem.theta_min)  # the ndarray-returning twin
 
     rng = np.random.default_rng(0)
     sigma = sample_parameter_set(problem, rng, n_points)
@@ -85,6 +97,9 @@ def main(quick: bool = False, *, horizon: int | None = None, n_points: int | Non
 
     def run_law():
         return [law(s) for s in sigma]
+
+    def run_point():
+        return [law.point(s) for s in sigma]
 
     def run_daqp_solve():
         return [daqp.solve(H, f + F @ s, A, b + B @ s) for s in sigma]
@@ -111,16 +126,23 @@ def main(quick: bool = False, *, horizon: int | None = None, n_points: int | Non
             out.append((np.array(solver.result.x), status))
         return out
 
+    def as_array(values: list) -> np.ndarray:
+        return np.array([np.full(len(outputs), np.nan) if v is None else v for v in values])
+
     t_law, law_values = _best(run_law, repeats)
-    law_values = np.array([np.full(len(outputs), np.nan) if v is None else v for v in law_values])
-    rows = [{"method": "law(σ)", "us_per_point": 1e6 * t_law / n_points, "law_speedup": 1.0,
-             "max_diff": 0.0, "failures": int(np.isnan(law_values).any(axis=1).sum())}]
+    law_values = as_array(law_values)
+    t_point, point_values = _best(run_point, repeats)
+    rows: list[dict] = []
 
     def add(name: str, seconds: float, values: np.ndarray, failures: int) -> None:
         diff = np.abs(values - law_values)
         rows.append({"method": name, "us_per_point": 1e6 * seconds / n_points,
-                     "law_speedup": seconds / t_law, "max_diff": float(np.nanmax(diff)),
-                     "failures": failures})
+                     "law_speedup": seconds / t_law, "point_speedup": seconds / t_point,
+                     "max_diff": float(np.nanmax(diff)), "failures": failures})
+
+    add("law(σ)", t_law, law_values, int(np.isnan(law_values).any(axis=1).sum()))
+    point_values = as_array(point_values)
+    add("law.point(σ)", t_point, point_values, int(np.isnan(point_values).any(axis=1).sum()))
 
     t, res = _best(run_daqp_solve, repeats)
     add("daqp.solve", t, np.array([r[0][outputs] for r in res]), sum(r[2] < 1 for r in res))
@@ -135,16 +157,22 @@ def main(quick: bool = False, *, horizon: int | None = None, n_points: int | Non
     t_batch, batch_values = _best(lambda: law.evaluate(batch), max(1, repeats // 2))
     rate = n_batch / t_batch
     rows.append({"method": f"law.evaluate ×{n_batch}", "us_per_point": 1e6 * t_batch / n_batch,
-                 "law_speedup": None, "max_diff": None,
+                 "law_speedup": None, "point_speedup": None, "max_diff": None,
                  "failures": int(np.isnan(batch_values).any(axis=1).sum())})
 
-    fastest_online = min(r["law_speedup"] for r in rows[1:4])
+    online = rows[2:5]
+    fastest_online = min(r["law_speedup"] for r in online)
+    fastest_online_point = min(r["point_speedup"] for r in online)
     summary = {
         "N_p": N_p, "regions": law.n_regions, "laws": law.n_laws, "depth": depth,
-        "solve_seconds": solve_seconds, "tree_seconds": tree_seconds, "points": n_points,
-        "single_us": 1e6 * t_law / n_points,
+        "solve_seconds": solve_seconds, "tree_seconds": tree_seconds,
+        "evaluator_seconds": evaluator_seconds, "evaluator_source_chars": source_chars,
+        "points": n_points,
+        "single_us": 1e6 * t_law / n_points, "point_us": 1e6 * t_point / n_points,
         "speedup_vs_fastest_online": fastest_online,
         "target_4x_met": bool(fastest_online >= TARGET_RATIO),
+        "point_speedup_vs_fastest_online": fastest_online_point,
+        "target_4x_met_point": bool(fastest_online_point >= TARGET_RATIO),
         "batch_points_per_s": rate, "target_1e6_met": bool(rate >= TARGET_BATCH),
     }
     write_table("online_eval", COLUMNS, rows, [f"{k}: {v}" for k, v in summary.items()], out_dir)
