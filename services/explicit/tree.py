@@ -286,6 +286,10 @@ class _Piece:
     tight: np.ndarray
     planes: np.ndarray
     enumerated: int
+    mean: np.ndarray = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.mean = self.vertices.mean(axis=0)
 
 
 def _enumerated(A: np.ndarray, b: np.ndarray, centre: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -312,7 +316,7 @@ def _polytope_vertices(A: np.ndarray, b: np.ndarray, centre: np.ndarray) -> np.n
 def _unique_points(points: np.ndarray, tight: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Points that coincide to TREE_VERTEX_TOL merged into one, their tight sets united.
 
-    A degenerate vertex comes out of Qhull once per simplicial facet and out of :func:`_clip` once
+    A degenerate vertex comes out of Qhull once per simplicial facet and out of :func:`_cut` once
     per edge that reaches it; without merging the copies would multiply at every level.
     """
     # A 1-D unique over a projection of the rounded points is much cheaper than a row-wise unique;
@@ -326,8 +330,9 @@ def _unique_points(points: np.ndarray, tight: np.ndarray) -> tuple[np.ndarray, n
     return points[order[starts]], np.logical_or.reduceat(tight[order], starts, axis=0)
 
 
-def _edges(piece: _Piece, inner: np.ndarray, outer: np.ndarray) -> np.ndarray:
-    """Which of the point pairs (inner[i], outer[i]), each sharing ≥ nθ − 1 tight rows, span an edge.
+def _edges(piece: _Piece, inner: np.ndarray, outer: np.ndarray) -> tuple[np.ndarray, bool]:
+    """Which of the point pairs (inner[i], outer[i]), each sharing ≥ nθ − 1 tight rows, span an edge,
+    and whether a rank test was needed.
 
     Two vertices of a polytope in R^n are joined by an edge exactly when their common tight rows have
     rank n − 1. A vertex with exactly n tight rows (a simple one) has them independent, so any n − 1
@@ -341,51 +346,67 @@ def _edges(piece: _Piece, inner: np.ndarray, outer: np.ndarray) -> np.ndarray:
     n = piece.A.shape[1]
     edge = np.ones(inner.size, dtype=bool)
     if n == 1:
-        return edge
-    counts = piece.tight.sum(axis=1)
-    doubt = np.flatnonzero((counts[inner] > n) & (counts[outer] > n))
+        return edge, False
+    doubt = np.flatnonzero((piece.tight[inner].sum(axis=1) > n) & (piece.tight[outer].sum(axis=1) > n))
     if doubt.size:
         # rank(A_S) ≥ n − 1 exactly when the Gram matrix A_Sᵀ A_S has at most one zero eigenvalue.
         common = (piece.tight[inner[doubt]] & piece.tight[outer[doubt]]).astype(float)
         outer_products = (piece.A[:, :, None] * piece.A[:, None, :]).reshape(piece.A.shape[0], -1)
         gram = (common @ outer_products).reshape(-1, n, n)
         edge[doubt] = np.linalg.eigvalsh(gram)[:, 1] > TREE_EDGE_RANK_TOL
-    return edge
+    return edge, bool(doubt.size)
 
 
-def _clip(piece: _Piece, a: np.ndarray, c: float) -> _Piece | None:
-    """piece ∩ {aᵀs ≤ c}, or None when that part has no interior.
+def _cut(piece: _Piece, a: np.ndarray, c: float) -> tuple[_Piece | None, _Piece | None]:
+    """piece ∩ {aᵀs ≤ c} and piece ∩ {aᵀs ≥ c}, each None when it has no interior.
 
-    The new vertices are found without vertex enumeration: they are the old vertices on the kept side
-    and the crossings of the plane with the edges between a kept and a cut vertex (see :func:`_edges`).
+    The new vertices are found without vertex enumeration: each part keeps the old vertices on its
+    side and those on the plane, and gains the crossings of the plane with the edges between vertices
+    on opposite sides (see :func:`_edges`); both parts share the crossings, so they are found once.
     """
     slack = piece.vertices @ a - c
-    depth = -float(slack.min())
+    below = slack < -TREE_VERTEX_TOL
+    above = slack > TREE_VERTEX_TOL
+    on = ~(below | above)
+    # Counting shared rows as a float32 product uses BLAS; the counts stay exact far beyond any row count.
+    shared = piece.tight[below].astype(np.float32) @ piece.tight[above].T.astype(np.float32)
+    i, j = np.nonzero(shared >= a.size - 1)
+    inner, outer = np.flatnonzero(below)[i], np.flatnonzero(above)[j]
+    edge, tested = _edges(piece, inner, outer)
+    inner, outer = inner[edge], outer[edge]
+    weight = (slack[inner] / (slack[inner] - slack[outer]))[:, None]
+    crossings = piece.vertices[inner] + weight * (piece.vertices[outer] - piece.vertices[inner])
+    plane_points = np.concatenate((piece.vertices[on], crossings))
+    plane_tight = np.concatenate((piece.tight[on], piece.tight[inner] & piece.tight[outer]))
+    # Two edges meet at most in a common end, and every crossing lies strictly inside its edge: the
+    # points are distinct unless a pair spans no edge, which only the rank test lets through.
+    return (
+        _part(piece, a, c, -float(slack.min()), below, plane_points, plane_tight, tested),
+        _part(piece, -a, -c, float(slack.max()), above, plane_points, plane_tight, tested),
+    )
+
+
+def _part(piece: _Piece, a: np.ndarray, c: float, depth: float, inside: np.ndarray,
+          plane_points: np.ndarray, plane_tight: np.ndarray, merge: bool) -> _Piece | None:
+    """The part of ``piece`` in {aᵀs ≤ c}: its vertices strictly ``inside`` and the points on the
+    plane (coincident ones merged if ``merge``), ``depth`` the farthest a vertex lies inside; None when
+    the part has no interior."""
     if depth <= RADIUS_TOL:
         # The part lies within a slab of width `depth` along a, so no ball of radius RADIUS_TOL fits.
         return None
-    A = np.vstack([piece.A, a])
-    b = np.append(piece.b, c)
+    A = np.concatenate((piece.A, a[None, :]))
+    b = np.concatenate((piece.b, [c]))
     if depth <= TREE_CLIP_LP_DEPTH:
         # A shallow cap may be a sliver in every direction: the Chebyshev LP settles it.
         _, radius = chebyshev(A, b)
         if radius <= RADIUS_TOL:
             return None
-    kept = slack < -TREE_VERTEX_TOL
-    on = ~kept & (slack <= TREE_VERTEX_TOL)
-    cut = slack > TREE_VERTEX_TOL
-    # Counting shared rows as a float32 product uses BLAS; the counts stay exact far beyond any row count.
-    shared = piece.tight[kept].astype(np.float32) @ piece.tight[cut].T.astype(np.float32)
-    i, j = np.nonzero(shared >= a.size - 1)
-    inner, outer = np.flatnonzero(kept)[i], np.flatnonzero(cut)[j]
-    edge = _edges(piece, inner, outer)
-    inner, outer = inner[edge], outer[edge]
-    weight = (slack[inner] / (slack[inner] - slack[outer]))[:, None]
-    crossings = piece.vertices[inner] + weight * (piece.vertices[outer] - piece.vertices[inner])
-    points = np.vstack([piece.vertices[kept], piece.vertices[on], crossings])
-    tight = np.vstack([piece.tight[kept], piece.tight[on], piece.tight[inner] & piece.tight[outer]])
-    on_plane = np.concatenate([np.zeros(kept.sum(), bool), np.ones(on.sum() + inner.size, bool)])
-    points, tight = _unique_points(points, np.hstack([tight, on_plane[:, None]]))
+    points = np.concatenate((piece.vertices[inside], plane_points))
+    on_plane = np.zeros((points.shape[0], 1), dtype=bool)
+    on_plane[points.shape[0] - plane_points.shape[0]:] = True
+    tight = np.concatenate((np.concatenate((piece.tight[inside], plane_tight)), on_plane), axis=1)
+    if merge:
+        points, tight = _unique_points(points, tight)
     enumerated = piece.enumerated
     if points.shape[0] > TREE_REENUMERATE_GROWTH * enumerated:
         # Where the region's rows are nearly dependent, "tight to 1e-9" does not put a point on their
@@ -425,16 +446,19 @@ class _Split:
 
 
 def _balance(left: np.ndarray, right: np.ndarray, law_starts: np.ndarray) -> tuple[np.ndarray, ...]:
-    """For (pieces × candidates) side masks: the larger law count of the two sides, the larger piece
-    count, and the number of pieces on both sides; invalid candidates (a side empty) score the maximum."""
-    valid = left.any(axis=0) & right.any(axis=0)
-    laws_left = np.logical_or.reduceat(left, law_starts, axis=0).sum(axis=0)
-    laws_right = np.logical_or.reduceat(right, law_starts, axis=0).sum(axis=0)
+    """For (candidates × pieces) side masks: the larger law count of the two sides, the larger piece
+    count, and the number of pieces on both sides; invalid candidates (a side empty) score the maximum.
+
+    The masks are candidate-major because numpy's reduceat along the last, contiguous axis is an order
+    of magnitude faster than along the first (0.013 against 0.146 s at the root of EMPSC N_p = 8)."""
+    valid = left.any(axis=1) & right.any(axis=1)
+    laws_left = np.logical_or.reduceat(left, law_starts, axis=1).sum(axis=1)
+    laws_right = np.logical_or.reduceat(right, law_starts, axis=1).sum(axis=1)
     worst = np.where(valid, np.maximum(laws_left, laws_right), np.iinfo(np.int64).max)
     # When many regions share few laws, the law counts tie over many planes; balancing the pieces
     # then keeps the depth logarithmic in the regions instead of peeling one region at a time.
-    worst_pieces = np.maximum(left.sum(axis=0), right.sum(axis=0))
-    return worst, worst_pieces, (left & right).sum(axis=0), valid
+    worst_pieces = np.maximum(left.sum(axis=1), right.sum(axis=1))
+    return worst, worst_pieces, (left & right).sum(axis=1), valid
 
 
 def _score(pieces: list[_Piece], candidates: np.ndarray, normals: np.ndarray, offsets: np.ndarray) -> int:
@@ -446,13 +470,13 @@ def _score(pieces: list[_Piece], candidates: np.ndarray, normals: np.ndarray, of
     if candidates.size > _SCORED_CANDIDATES:
         # The exact score costs (all vertices × candidates); a proxy that puts each piece on the side
         # of its vertex mean costs (pieces × candidates) and picks the few worth scoring exactly.
-        means = np.array([p.vertices.mean(axis=0) for p in pieces])
-        below = means @ normals[candidates].T <= offsets[candidates]
+        means = np.array([p.mean for p in pieces])
+        below = normals[candidates] @ means.T <= offsets[candidates, None]
         worst, worst_pieces, _, valid = _balance(below, ~below, law_starts)
         if valid.any():
             order = np.lexsort((candidates, worst_pieces, worst))[:_SCORED_CANDIDATES]
             candidates = candidates[np.sort(order)]
-    vertices = np.vstack([p.vertices for p in pieces])
+    vertices = np.concatenate([p.vertices for p in pieces])
     counts = np.array([p.vertices.shape[0] for p in pieces])
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
     best_key: tuple[int, int, int, int] | None = None
@@ -460,9 +484,9 @@ def _score(pieces: list[_Piece], candidates: np.ndarray, normals: np.ndarray, of
     chunk = max(1, _SCORE_CHUNK // vertices.shape[0])
     for lo in range(0, candidates.size, chunk):
         cand = candidates[lo:lo + chunk]
-        slack = vertices @ normals[cand].T - offsets[cand]
-        right = np.maximum.reduceat(slack, starts, axis=0) > TREE_VERTEX_TOL
-        left = (np.minimum.reduceat(slack, starts, axis=0) < -TREE_VERTEX_TOL) | ~right
+        slack = normals[cand] @ vertices.T - offsets[cand, None]
+        right = np.maximum.reduceat(slack, starts, axis=1) > TREE_VERTEX_TOL
+        left = (np.minimum.reduceat(slack, starts, axis=1) < -TREE_VERTEX_TOL) | ~right
         worst, worst_pieces, straddling, valid = _balance(left, right, law_starts)
         i = int(np.lexsort((cand, straddling, worst_pieces, worst))[0])
         key = (int(worst[i]), int(worst_pieces[i]), int(straddling[i]), int(cand[i]))
@@ -482,8 +506,8 @@ def _split(pieces: list[_Piece], plane: int, normals: np.ndarray, offsets: np.nd
         elif slack.min() >= -TREE_VERTEX_TOL:
             right.append(piece)
         else:
-            # Vertices strictly on both sides: each part is clipped, and dropped if a sliver.
-            for side, part in ((left, _clip(piece, a, c)), (right, _clip(piece, -a, -c))):
+            # Vertices strictly on both sides: the piece is cut, and a part dropped if a sliver.
+            for side, part in zip((left, right), _cut(piece, a, c), strict=True):
                 if part is not None:
                     side.append(part)
     return _Split(plane, left, right)
@@ -677,8 +701,11 @@ def build_tree(
         laws = {p.law for p in node_pieces}
         plane = -1
         if len(laws) > 1:
-            candidates = np.setdiff1d(np.unique(np.concatenate([p.planes for p in node_pieces])),
-                                      np.fromiter(used, dtype=np.int64))
+            # A mask over all planes: cheaper than sorting the pieces' planes for np.unique/setdiff1d.
+            is_candidate = np.zeros(normals.shape[0], dtype=bool)
+            is_candidate[np.concatenate([p.planes for p in node_pieces])] = True
+            is_candidate[list(used)] = False
+            candidates = np.flatnonzero(is_candidate)
             plane = _score(node_pieces, candidates[separating[candidates]], normals, offsets)
             if plane < 0:
                 plane = _score(node_pieces, candidates[~separating[candidates]], normals, offsets)

@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from services.explicit._settings import MEMBERSHIP_TOL
 from services.explicit.tree import SearchTree, build_tree, point_evaluator
@@ -178,6 +180,50 @@ def tree_paths(tree: SearchTree) -> list[int]:
     return depths
 
 
+def wedge(delta: float, seed: int = 0) -> Partition:
+    """The box [-1, 1]^3 with a thin wedge W = {0 ≤ z ≤ δ y} (law 4) between a bottom z ≤ 0 and a top
+    {z ≥ 0, z ≥ δ y}, both cut by x = -0.5 and x = 0 and, between those, by y = 0.9 (laws 0 … 3).
+
+    The top's facets z = 0 and z = δ y meet along the x-axis at an angle δ, and so do W's: the edge
+    of W on the x-axis lies on two rows whose Gram matrix has an eigenvalue ~δ²/2. Splitting at x = 0
+    crosses that edge; a rank test that takes the edge for none loses the vertex (0, 0, 0) and with it
+    most of W's left part, which then lies entirely on one side of y = 0.9 by its remaining points.
+    """
+    rng = np.random.default_rng(seed)
+    lo, hi = -np.ones(3), np.ones(3)
+    box_A, box_b = box_rows(lo, hi)
+    below, above = (np.array([0.0, 0.0, 1.0]), 0.0), (np.array([0.0, 0.0, -1.0]), 0.0)
+    over_wedge, under_wedge = (np.array([0.0, delta, -1.0]), 0.0), (np.array([0.0, -delta, 1.0]), 0.0)
+
+    def x_at_most(v: float) -> tuple[np.ndarray, float]:
+        return np.array([1.0, 0.0, 0.0]), v
+
+    def x_at_least(v: float) -> tuple[np.ndarray, float]:
+        return np.array([-1.0, 0.0, 0.0]), -v
+
+    def y_at_most(v: float) -> tuple[np.ndarray, float]:
+        return np.array([0.0, 1.0, 0.0]), v
+
+    def y_at_least(v: float) -> tuple[np.ndarray, float]:
+        return np.array([0.0, -1.0, 0.0]), -v
+
+    strips = [[x_at_most(-0.5)], [x_at_least(-0.5), x_at_most(0.0), y_at_most(0.9)],
+              [x_at_least(-0.5), x_at_most(0.0), y_at_least(0.9)], [x_at_least(0.0)]]
+    rows = [[below, *strip] for strip in strips] + [[above, over_wedge, *strip] for strip in strips]
+    rows.append([above, under_wedge])
+    A = [np.vstack([box_A, *(a for a, _ in r)]) for r in rows]
+    b = [np.concatenate([box_b, [c for _, c in r]]) for r in rows]
+    laws = np.array([0, 1, 2, 3, 0, 1, 2, 3, 4])
+    return Partition(A, b, laws, rng.normal(size=(5, 1, 3)), rng.normal(size=(5, 1)), lo, hi)
+
+
+def wedge_points(delta: float, n: int, seed: int) -> np.ndarray:
+    """Points on W's middle surface z = δ y / 2, at least δ/40 inside W."""
+    rng = np.random.default_rng(seed)
+    x, y = rng.uniform(-1.0, 1.0, n), rng.uniform(0.05, 1.0, n)
+    return np.column_stack([x, y, 0.5 * delta * y])
+
+
 PARTITIONS = {
     "saturated-1d": saturated_1d,
     "saturated-2d": saturated_2d,
@@ -255,8 +301,33 @@ def test_dict_round_trip_through_json(case) -> None:
 def test_overlapping_regions_are_refused() -> None:
     A, b = box_rows(np.zeros(2), np.ones(2))
     A2, b2 = box_rows(np.array([0.5, 0.0]), np.array([1.5, 1.0]))
-    with pytest.raises(ValueError, match="overlap"):
+    with pytest.raises(ValueError, match="regions 0 and 1 .* overlap"):
         build_tree([A, A2], [b, b2], np.array([0, 1]), 2)
+
+
+def test_overlap_inside_a_partition_is_refused() -> None:
+    """A region laid over two cells of a grid, with a law of its own: an overlap of radius 0.25."""
+    partition = box_grid((4, 4), None, seed=7)
+    A, b = box_rows(np.array([-0.5, -0.5]), np.array([0.5, 0.5]))
+    with pytest.raises(ValueError, match="overlap in a set of Chebyshev radius 0.25"):
+        build_tree([*partition.region_A, A], [*partition.region_b, b],
+                   np.append(partition.law_of_region, partition.n_laws), partition.n_laws + 1)
+
+
+@pytest.mark.parametrize("delta", [1e-6, 1e-5])
+def test_an_edge_between_nearly_parallel_facets_is_crossed(delta: float) -> None:
+    """The wedge's left part keeps its vertex on the x-axis, so every point of W is located to W.
+
+    With an edge test by the Gram eigenvalue against 1e-12 (before), 904 of 4000 points on W's middle
+    surface went to the top's or the bottom's laws at δ = 1e-6.
+    """
+    partition = wedge(delta)
+    tree = partition.tree()
+    points = wedge_points(delta, 4000, seed=21)
+    np.testing.assert_array_equal(tree.locate_batch(points), np.full(len(points), 4))
+    np.testing.assert_array_equal([tree.locate(p) for p in points.tolist()], np.full(len(points), 4))
+    others, expected = interior_points(partition, 2000, seed=22)
+    np.testing.assert_array_equal(tree.locate_batch(others), expected)
 
 
 def test_thin_overlap_of_a_shared_facet_is_tolerated() -> None:
@@ -394,3 +465,34 @@ def test_deep_trees_fall_back_to_the_node_loop(monkeypatch) -> None:
     values = np.array([evaluate(p) for p in points.tolist()])
     np.testing.assert_allclose(values, partition.reference(points, expected), rtol=1e-12, atol=1e-12)
     assert evaluate((partition.hi + 1.0).tolist()) is None
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    ntheta=st.integers(2, 4),
+    n_sites=st.integers(2, 24),
+    shared_laws=st.booleans(),
+)
+def test_locate_agrees_with_brute_force_on_random_partitions(seed: int, ntheta: int, n_sites: int,
+                                                             shared_laws: bool) -> None:
+    """Random Voronoi partitions, badly scaled, laws distinct or shared: the tree (batch and single
+    point) names the law of the one region that contains each sample point (brute-force search)."""
+    n_laws = max(1, n_sites // 3) if shared_laws else None
+    partition = voronoi(n_sites, ntheta, seed=seed, n_laws=n_laws)
+    tree = partition.tree()
+    points, expected = interior_points(partition, 400, seed=seed + 1)
+    np.testing.assert_array_equal(tree.locate_batch(points), expected)
+    np.testing.assert_array_equal([tree.locate(p) for p in points.tolist()], expected)
+
+
+@settings(max_examples=15, deadline=None)
+@given(log_delta=st.floats(-6.0, -2.0), seed=st.integers(0, 2**31 - 1))
+def test_wedges_of_any_angle_are_located(log_delta: float, seed: int) -> None:
+    delta = 10.0**log_delta
+    partition = wedge(delta, seed)
+    tree = partition.tree()
+    points = wedge_points(delta, 500, seed=seed)
+    np.testing.assert_array_equal(tree.locate_batch(points), np.full(len(points), 4))
+    others, expected = interior_points(partition, 500, seed=seed + 1)
+    np.testing.assert_array_equal(tree.locate_batch(others), expected)
