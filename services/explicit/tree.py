@@ -12,6 +12,7 @@ test and the affine laws for the single-point fast path behind ``law(theta)``.
 
 from __future__ import annotations
 
+import functools
 import itertools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -286,10 +287,11 @@ class _Piece:
     tight: np.ndarray
     planes: np.ndarray
     enumerated: int
-    mean: np.ndarray = field(init=False)
 
-    def __post_init__(self) -> None:
-        self.mean = self.vertices.mean(axis=0)
+    @functools.cached_property
+    def mean(self) -> np.ndarray:
+        """The mean of the points (the scoring proxy's stand-in for the piece), computed once if asked."""
+        return self.vertices.mean(axis=0)
 
 
 def _enumerated(A: np.ndarray, b: np.ndarray, centre: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -461,10 +463,11 @@ def _balance(left: np.ndarray, right: np.ndarray, law_starts: np.ndarray) -> tup
     return worst, worst_pieces, (left & right).sum(axis=1), valid
 
 
-def _score(pieces: list[_Piece], candidates: np.ndarray, normals: np.ndarray, offsets: np.ndarray) -> int:
+def _score(pieces: list[_Piece], candidates: np.ndarray, normals: np.ndarray,
+           offsets: np.ndarray) -> tuple[int, np.ndarray]:
     """The candidate plane that minimises the larger number of distinct laws on a side, then the
-    larger number of pieces on a side, then the straddling pieces; −1 when no candidate has pieces on
-    both sides."""
+    larger number of pieces on a side, then the straddling pieces, −1 when no candidate has pieces on
+    both sides; and for each piece whether it reaches the plane's left and right sides, (2, pieces)."""
     laws = np.array([p.law for p in pieces])
     law_starts = np.flatnonzero(np.concatenate([[True], laws[1:] != laws[:-1]]))
     if candidates.size > _SCORED_CANDIDATES:
@@ -480,7 +483,7 @@ def _score(pieces: list[_Piece], candidates: np.ndarray, normals: np.ndarray, of
     counts = np.array([p.vertices.shape[0] for p in pieces])
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
     best_key: tuple[int, int, int, int] | None = None
-    best = -1
+    best, sides = -1, np.zeros((2, len(pieces)), dtype=bool)
     chunk = max(1, _SCORE_CHUNK // vertices.shape[0])
     for lo in range(0, candidates.size, chunk):
         cand = candidates[lo:lo + chunk]
@@ -491,19 +494,20 @@ def _score(pieces: list[_Piece], candidates: np.ndarray, normals: np.ndarray, of
         i = int(np.lexsort((cand, straddling, worst_pieces, worst))[0])
         key = (int(worst[i]), int(worst_pieces[i]), int(straddling[i]), int(cand[i]))
         if valid[i] and (best_key is None or key < best_key):
-            best_key, best = key, int(cand[i])
-    return best
+            best_key, best, sides = key, int(cand[i]), np.stack([left[i], right[i]])
+    return best, sides
 
 
-def _split(pieces: list[_Piece], plane: int, normals: np.ndarray, offsets: np.ndarray) -> _Split:
+def _split(pieces: list[_Piece], plane: int, sides: np.ndarray, normals: np.ndarray,
+           offsets: np.ndarray) -> _Split:
+    """The pieces on each side of the plane, by the sides :func:`_score` found for each."""
     a, c = normals[plane], offsets[plane]
     left: list[_Piece] = []
     right: list[_Piece] = []
-    for piece in pieces:
-        slack = piece.vertices @ a - c
-        if slack.max() <= TREE_VERTEX_TOL:
+    for piece, reaches_left, reaches_right in zip(pieces, *sides.tolist(), strict=True):
+        if not reaches_right:
             left.append(piece)
-        elif slack.min() >= -TREE_VERTEX_TOL:
+        elif not reaches_left:
             right.append(piece)
         else:
             # Vertices strictly on both sides: the piece is cut, and a part dropped if a sliver.
@@ -706,9 +710,9 @@ def build_tree(
             is_candidate[np.concatenate([p.planes for p in node_pieces])] = True
             is_candidate[list(used)] = False
             candidates = np.flatnonzero(is_candidate)
-            plane = _score(node_pieces, candidates[separating[candidates]], normals, offsets)
+            plane, sides = _score(node_pieces, candidates[separating[candidates]], normals, offsets)
             if plane < 0:
-                plane = _score(node_pieces, candidates[~separating[candidates]], normals, offsets)
+                plane, sides = _score(node_pieces, candidates[~separating[candidates]], normals, offsets)
             if plane < 0 and not settled:
                 # No facet splits the cell, so by their points every piece lies inside every other.
                 # Pieces of a partition cannot, unless their points are wrong or a piece is a sliver
@@ -721,7 +725,7 @@ def build_tree(
         if plane < 0:
             depth = max(depth, level + leaf(node_pieces, min(laws), slot, side))
         else:
-            split = _split(node_pieces, plane, normals, offsets)
+            split = _split(node_pieces, plane, sides, normals, offsets)
             if not split.left or not split.right:
                 # Only slivers crossed the plane: the cell does not really split, so retry without it.
                 stack.append((split.left or split.right, used | {plane}, slot, side, level, settled))
