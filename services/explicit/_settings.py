@@ -50,13 +50,15 @@ class SolverSettings:
 
 
 #: Distance (scaled units) within which a region vertex counts as lying on a split hyperplane of the
-#: search tree; a region with vertices beyond it on both sides is settled by LP.
+#: search tree; a region with vertices beyond it on both sides is cut in two.
 TREE_VERTEX_TOL = 1e-9
 #: A region cut by a split hyperplane whose part on one side reaches less deep than this (scaled units)
 #: is settled by a Chebyshev LP; deeper parts have an interior point by construction and skip the LP.
 TREE_CLIP_LP_DEPTH = 1e-6
-#: Eigenvalue of the Gram matrix of the tight unit rows shared by two vertices above which a direction
-#: counts as constrained; two vertices whose shared rows have rank nθ − 1 by this test span an edge.
+#: Eigenvalue of the Gram matrix of the tight unit rows shared by two degenerate vertices (more than nθ
+#: tight rows) above which a direction counts as constrained; two such vertices whose shared rows have
+#: rank nθ − 1 by this test span an edge. Just above the rounding of dependent rows' eigenvalues
+#: (~1e-16), so that rows at angles down to ~1e-7 count as independent (1e-12 lost MPQP1 #12's edges).
 TREE_EDGE_RANK_TOL = 1e-14
 #: A clipped piece is enumerated afresh by Qhull once its points outnumber this multiple of its vertex
 #: count at the last enumeration (boundary points that are no vertices accumulate on ill-conditioned pieces).
@@ -69,8 +71,9 @@ C_FLOAT_MEMBERSHIP_TOL = 1e-5
 #: Distance (scaled units) within which a vertex of a leaf's pieces makes a row of F relevant to the
 #: leaf; generous on purpose, since testing a row too many is harmless and one too few is not.
 TREE_FEASIBLE_ROW_TOL = 1e-6
-#: Chebyshev radius (scaled units) up to which a set claimed by regions of several laws is taken for
-#: the solver's rounding of a shared facet, and located to one of them; a larger one is an error.
+#: Chebyshev radius (scaled units) up to which the intersection of two regions of different laws, found
+#: where no facet splits a cell, is taken for the solver's rounding of a shared facet, and located to
+#: one of them; a larger one is an error.
 TREE_OVERLAP_RADIUS = 1e-4
 #: Generated Python evaluator: a hyperplane term whose reach over the parameter box is below this
 #: fraction of the row's total reach is left out, as the solver's rounding of an exact zero (EMPSC
