@@ -14,7 +14,8 @@ i_q_ref = U_0 − u_c). At the same σ, taken uniform in the parameter set (u_c1
 * ``piqp``: one ``DenseSolver``, ``update(c, h_u)`` + ``solve()`` per σ, default tolerances;
 * ``law.evaluate``: batch evaluation, points per second.
 
-Each timing is the best of ``repeats`` passes over the same points, per point; ``law_speedup`` and
+Each timing is the best of ``repeats`` passes over the same points, per point (wall clock; the batch
+also in CPU time, ``batch_points_per_cpu_s``); ``law_speedup`` and
 ``point_speedup`` are a method's time over law(σ)'s and law.point(σ)'s in the same run. Every solver's
 applied outputs are compared with the law's (max abs difference). The generated evaluator is built
 (and timed, ``evaluator_seconds``, with its source size) before the timed passes. Targets (issue 2
@@ -57,6 +58,12 @@ def _best(fn, repeats: int) -> tuple[float, object]:
         out = fn()
         best = min(best, time.perf_counter() - start)
     return best, out
+
+
+def _cpu_seconds(fn) -> float:
+    start = time.process_time()
+    fn()
+    return time.process_time() - start
 
 
 def main(quick: bool = False, *, horizon: int | None = None, n_points: int | None = None,
@@ -156,6 +163,8 @@ def main(quick: bool = False, *, horizon: int | None = None, n_points: int | Non
     law.evaluate(batch[:1000])
     t_batch, batch_values = _best(lambda: law.evaluate(batch), max(1, repeats // 2))
     rate = n_batch / t_batch
+    # The same in CPU time of this process, which other load on the shared machine inflates less.
+    cpu_batch = min(_cpu_seconds(lambda: law.evaluate(batch)) for _ in range(max(1, repeats // 2)))
     rows.append({"method": f"law.evaluate ×{n_batch}", "us_per_point": 1e6 * t_batch / n_batch,
                  "law_speedup": None, "point_speedup": None, "max_diff": None,
                  "failures": int(np.isnan(batch_values).any(axis=1).sum())})
@@ -174,6 +183,7 @@ def main(quick: bool = False, *, horizon: int | None = None, n_points: int | Non
         "point_speedup_vs_fastest_online": fastest_online_point,
         "target_4x_met_point": bool(fastest_online_point >= TARGET_RATIO),
         "batch_points_per_s": rate, "target_1e6_met": bool(rate >= TARGET_BATCH),
+        "batch_points_per_cpu_s": n_batch / cpu_batch,
     }
     write_table("online_eval", COLUMNS, rows, [f"{k}: {v}" for k, v in summary.items()], out_dir)
     (out_dir / "online_eval.json").write_text(json.dumps({"summary": summary, "rows": rows}, indent=1,

@@ -7,6 +7,7 @@ uniform in the parameter box, kept where the law is defined (σ ∈ F). Rows:
 
 * ``python locate`` — ``law.tree.locate(σ)``, σ a list of floats: the tree descent alone;
 * ``python law(σ)`` — ``law(σ)`` from an ndarray to an ndarray, feasible-set test included;
+* ``python law.point(σ)`` — the same generated evaluator, from an ndarray to a tuple of floats;
 * ``python batch`` — ``law.evaluate`` on the whole batch (and ``tree.locate_batch`` alone);
 * ``C double`` / ``C float`` — the exported evaluator compiled with ``gcc -O2``, timed over the points
   in memory, and its instructions per call counted by ``valgrind --tool=callgrind``.
@@ -188,6 +189,7 @@ def main(quick: bool = False, *, horizon: int | None = None, n_points: int | Non
     as_lists = points.tolist()
     row("python locate", _time_loop(tree.locate, as_lists), "tree descent, σ as list")
     row("python law(σ)", _time_loop(law, list(points)), "ndarray in and out, F test included")
+    row("python law.point(σ)", _time_loop(law.point, list(points)), "ndarray in, tuple out, F test included")
     row("python batch locate", _best_per_point(lambda: tree.locate_batch(batch), n_batch),
         f"{n_batch} points")
     row("python batch law", _best_per_point(lambda: law.evaluate(batch), n_batch),

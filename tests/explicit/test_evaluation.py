@@ -9,6 +9,7 @@ finite. Distances are in scaled units (the box mapped to [-1, 1]^nθ), where F's
 from __future__ import annotations
 
 import math
+import tracemalloc
 
 import numpy as np
 import pytest
@@ -30,6 +31,10 @@ RAYS_PER_REGION = 6
 BAND_POINTS_PER_ROW = 200
 #: A region "contains" a point when its largest scaled slack is at most this.
 REGION_TOL = 1e-9
+#: Most bytes a call may hold at once beyond what it started with: its result (a tuple or a small
+#: ndarray, and the floats in it). A copy of θ, an array temporary or a leak over 300 calls would
+#: exceed it.
+CALL_BYTES = 256
 #: Outputs agree to this, relative to the largest |u| at the points (rounding of the two summation
 #: orders, and the neighbour's law on a facet, which agrees there by continuity).
 VALUE_TOL = 1e-10
@@ -160,6 +165,22 @@ def test_every_entry_point_gives_the_same_answer(law: ExplicitLaw) -> None:
             assert type(fast) is tuple and all(type(u) is float for u in fast)
             assert isinstance(array, np.ndarray) and array.shape == (len(law.outputs),)
             np.testing.assert_array_equal(array, fast)
+
+
+def test_a_call_allocates_nothing_but_its_result(law: ExplicitLaw) -> None:
+    thetas = sample(law, seed=7)[:300]
+    for evaluate, points in ((law.point, thetas.tolist()), (law.point, list(thetas)), (law, list(thetas))):
+        evaluate(points[0])  # generated and compiled before the measurement
+        tracemalloc.start()
+        try:
+            start = tracemalloc.get_traced_memory()[0]
+            for theta in points:
+                evaluate(theta)
+            held, peak = tracemalloc.get_traced_memory()
+        finally:
+            tracemalloc.stop()
+        # numpy may keep a freed small buffer in its cache; a leak of a byte a call would show as 300.
+        assert held - start <= CALL_BYTES and peak - start <= CALL_BYTES, (held - start, peak - start)
 
 
 def test_points_that_are_not_finite_or_of_the_wrong_length(law: ExplicitLaw) -> None:
