@@ -340,8 +340,9 @@ def _edges(piece: _Piece, inner: np.ndarray, outer: np.ndarray) -> tuple[np.ndar
     rank n − 1. A vertex with exactly n tight rows (a simple one) has them independent, so any n − 1
     of them are too: a pair with a simple end needs no rank test. That settles most pairs, and, more
     importantly, it settles them without a numerical rank: the solver's regions have facets at angles
-    of 1e-6 and less, whose Gram eigenvalues (~1e-12) no threshold tells from dependent rows'. Only
-    pairs of two degenerate points get the test, and it errs towards "edge": a non-edge only adds a
+    of 1e-6 and less, whose Gram eigenvalues (~1e-12 and below) come close to the rounding of dependent
+    rows' (~1e-16). Only pairs of two degenerate points get the test, against TREE_EDGE_RANK_TOL just
+    above that rounding, so that it errs towards "edge": a non-edge only adds a
     boundary point that is no vertex, which is harmless, as the points are only used for the extremes
     of linear functions over the piece; a missed edge loses a vertex, and with it a part of the piece.
     """
