@@ -2,9 +2,10 @@
 
 Each control period k it publishes the measurement of the drive at t_k, obtains the command for it,
 advances the drive one period with it (services.plants.PMSMDrive.step) and publishes the truth batch
-of that period right after the next measurement, so that encoding it overlaps the runtime's work
-instead of delaying the loop. The ordering is services.control.simulation.run_scenario's, so a
-lockstep session reproduces an offline run of the same controller.
+of that period: in realtime at once, since the period then waits for its tick; in lockstep right
+after the next measurement, so that encoding it overlaps the runtime's work instead of delaying the
+loop. The ordering is services.control.simulation.run_scenario's, so a lockstep session reproduces
+an offline run of the same controller.
 
 - **lockstep**: the period waits for the command answering measurement k (up to a timeout), so the
   run is deterministic and goes as fast as the loop allows;
@@ -352,7 +353,7 @@ class EmulatorNode:
             self._published_at = published = time.perf_counter_ns()
             measurement_pub(data)
             if truth is not None:
-                # while the runtime computes: off the loop's critical path
+                # lockstep: while the runtime computes, off the loop's critical path
                 truth_pub(encode(truth_message(k - 1, truth)))
                 truth = None
             if realtime or not self._runtime_alive.is_set():
@@ -365,7 +366,10 @@ class EmulatorNode:
             waited = time.perf_counter_ns()
             held = self._choose_command(command, held)
             sample, batch = step(held)
-            if o.truth:
+            if o.truth and realtime:
+                # the period waits for its tick now: nothing waits for the truth
+                truth_pub(encode(truth_message(k, batch)))
+            elif o.truth:
                 truth = batch
             # where the wall clock goes: waiting for the loop (bus + runtime, the truth of the last
             # period included) or simulating the drive
