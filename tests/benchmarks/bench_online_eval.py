@@ -1,7 +1,7 @@
 """Online evaluation of the EMPSC law (applied outputs only) against daqp and piqp, in one run.
 
     .venv/bin/python -m tests.benchmarks.bench_online_eval [--horizon 8] [--points 2000]
-                                                           [--batch 1000000] [--repeats 5] [--quick]
+                                                           [--batch 1000000] [--repeats 15] [--quick]
 
 The law is ``solve(build_empsc_problem(N_p), outputs=APPLIED_OUTPUTS)`` (u_c and U_0, from which
 i_q_ref = U_0 − u_c). At the same σ, taken uniform in the parameter set (u_c1 ≤ u_c2), it measures:
@@ -14,9 +14,11 @@ i_q_ref = U_0 − u_c). At the same σ, taken uniform in the parameter set (u_c1
 * ``piqp``: one ``DenseSolver``, ``update(c, h_u)`` + ``solve()`` per σ, default tolerances;
 * ``law.evaluate``: batch evaluation, points per second.
 
-Each timing is the best of ``repeats`` passes over the same points, per point (wall clock; the batch
-also in CPU time, ``batch_points_per_cpu_s``); ``law_speedup`` and
-``point_speedup`` are a method's time over law(σ)'s and law.point(σ)'s in the same run. Every solver's
+The single-point methods are timed in ``repeats`` rounds, each round one pass of every method over
+the same points in turn, so that a burst of load on the shared machine hits all of them alike; each
+method's time is its best pass, in CPU time of this process (all of them run on one thread), per
+point. ``law_speedup`` and ``point_speedup`` are a method's time over law(σ)'s and law.point(σ)'s.
+The batch is timed in wall clock and in CPU time (``batch_points_per_cpu_s``). Every solver's
 applied outputs are compared with the law's (max abs difference). The generated evaluator is built
 (and timed, ``evaluator_seconds``, with its source size) before the timed passes. Targets (issue 2
 §5): single point ≥ 4× faster than daqp and piqp; batch ≥ 1e6 points/s. Writes
@@ -39,6 +41,8 @@ FULL_POINTS = 2000
 QUICK_POINTS = 200
 FULL_BATCH = 1_000_000
 QUICK_BATCH = 10_000
+#: Passes of the batch (each of n_batch points) per clock.
+BATCH_REPEATS = 3
 TARGET_RATIO = 4.0
 TARGET_BATCH = 1e6
 COLUMNS = ("method", "us_per_point", "law_speedup", "point_speedup", "max_diff", "failures")
@@ -51,23 +55,29 @@ def sample_parameter_set(problem, rng: np.random.Generator, count: int) -> np.nd
     return sigma
 
 
-def _best(fn, repeats: int) -> tuple[float, object]:
+def _best(fn, repeats: int, clock=time.perf_counter) -> tuple[float, object]:
     best, out = np.inf, None
     for _ in range(repeats):
-        start = time.perf_counter()
+        start = clock()
         out = fn()
-        best = min(best, time.perf_counter() - start)
+        best = min(best, clock() - start)
     return best, out
 
 
-def _cpu_seconds(fn) -> float:
-    start = time.process_time()
-    fn()
-    return time.process_time() - start
+def _interleaved_best(methods: dict, rounds: int) -> dict[str, tuple[float, object]]:
+    """Best CPU seconds of each method's pass (and its last output) over ``rounds`` rounds, each round
+    running every method once in turn."""
+    best: dict[str, tuple[float, object]] = {name: (np.inf, None) for name in methods}
+    for _ in range(rounds):
+        for name, fn in methods.items():
+            start = time.process_time()
+            out = fn()
+            best[name] = (min(best[name][0], time.process_time() - start), out)
+    return best
 
 
 def main(quick: bool = False, *, horizon: int | None = None, n_points: int | None = None,
-         n_batch: int | None = None, repeats: int = 5) -> dict:
+         n_batch: int | None = None, repeats: int = 15) -> dict:
     """Run the benchmark; ``quick``: N_p = 2, 200 points, batch of 10 000, output in out/bench/quick."""
     import daqp
     import piqp
@@ -136,9 +146,11 @@ def main(quick: bool = False, *, horizon: int | None = None, n_points: int | Non
     def as_array(values: list) -> np.ndarray:
         return np.array([np.full(len(outputs), np.nan) if v is None else v for v in values])
 
-    t_law, law_values = _best(run_law, repeats)
+    timed = _interleaved_best({"law": run_law, "point": run_point, "daqp.solve": run_daqp_solve,
+                               "daqp.Model": run_daqp_model, "piqp": run_piqp}, repeats)
+    t_law, law_values = timed["law"]
     law_values = as_array(law_values)
-    t_point, point_values = _best(run_point, repeats)
+    t_point, point_values = timed["point"]
     rows: list[dict] = []
 
     def add(name: str, seconds: float, values: np.ndarray, failures: int) -> None:
@@ -151,20 +163,20 @@ def main(quick: bool = False, *, horizon: int | None = None, n_points: int | Non
     point_values = as_array(point_values)
     add("law.point(σ)", t_point, point_values, int(np.isnan(point_values).any(axis=1).sum()))
 
-    t, res = _best(run_daqp_solve, repeats)
-    add("daqp.solve", t, np.array([r[0][outputs] for r in res]), sum(r[2] < 1 for r in res))
-    t, res = _best(run_daqp_model, repeats)
-    add("daqp.Model", t, np.array([r[0][outputs] for r in res]), sum(r[2] < 1 for r in res))
-    t, res = _best(run_piqp, repeats)
+    for name in ("daqp.solve", "daqp.Model"):
+        t, res = timed[name]
+        add(name, t, np.array([r[0][outputs] for r in res]), sum(r[2] < 1 for r in res))
+    t, res = timed["piqp"]
     add("piqp", t, np.array([r[0][outputs] for r in res]),
         sum(r[1] != piqp.Status.PIQP_SOLVED for r in res))
 
     batch = sample_parameter_set(problem, rng, n_batch)
     law.evaluate(batch[:1000])
-    t_batch, batch_values = _best(lambda: law.evaluate(batch), max(1, repeats // 2))
+    batch_repeats = max(1, min(repeats, BATCH_REPEATS))
+    t_batch, batch_values = _best(lambda: law.evaluate(batch), batch_repeats)
     rate = n_batch / t_batch
     # The same in CPU time of this process, which other load on the shared machine inflates less.
-    cpu_batch = min(_cpu_seconds(lambda: law.evaluate(batch)) for _ in range(max(1, repeats // 2)))
+    cpu_batch, _ = _best(lambda: law.evaluate(batch), batch_repeats, clock=time.process_time)
     rows.append({"method": f"law.evaluate ×{n_batch}", "us_per_point": 1e6 * t_batch / n_batch,
                  "law_speedup": None, "point_speedup": None, "max_diff": None,
                  "failures": int(np.isnan(batch_values).any(axis=1).sum())})
@@ -197,7 +209,7 @@ def _cli() -> None:
     parser.add_argument("--horizon", type=int, default=None)
     parser.add_argument("--points", type=int, default=None)
     parser.add_argument("--batch", type=int, default=None)
-    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--repeats", type=int, default=15)
     args = parser.parse_args()
     main(args.quick, horizon=args.horizon, n_points=args.points, n_batch=args.batch, repeats=args.repeats)
 
