@@ -182,8 +182,9 @@ def scenario_metrics(trace: Trace, sc: Scenario) -> dict[str, float]:
         "SR_true_rpm": metrics.speed_ripple(trace.truth_omega_m[steady_truth]),
         "TRF_percent": metrics.torque_ripple_factor(trace.truth_tau_m[steady_truth]),
         "THD_percent": metrics.current_thd(trace.truth_t[steady_truth], trace.truth_i_a[steady_truth], f_e),
-        "overshoot_rpm": metrics.overshoot(trace.t, trace.omega_m, omega_ref),
-        # before the load step, which would otherwise count as leaving the band
+        # both judged on the step alone: the load's release at load_to throws the speed above the
+        # reference, and the load itself takes it out of the band
+        "overshoot_rpm": metrics.overshoot(trace.t[before_load], trace.omega_m[before_load], omega_ref),
         "settling_time_s": metrics.settling_time(trace.t[before_load], trace.omega_m[before_load], omega_ref),
         "load_dip_rpm": load.dip,
         "load_recovery_s": load.recovery_time,
