@@ -7,7 +7,8 @@ depth near log2(number of laws) rather than log2(number of regions).
 
 The tree locates; unless built with ``feasible_set`` (then θ outside F reaches a leaf "outside"), a θ
 outside the feasible set still reaches some law's leaf. :func:`point_evaluator` adds the feasible-set
-test and the affine laws for the single-point fast path behind ``law(theta)``.
+test and the affine laws in a plain single-point evaluator; ``law(theta)`` uses the faster one that
+services.explicit.codegen generates, and the tests check the two against each other.
 """
 
 from __future__ import annotations
