@@ -30,6 +30,36 @@ PD_TOL = 1e-12
 LAW_MERGE_TOL = 1e-9
 
 
+# --- the compiled facet LP of services.explicit.polytope (an active-set ascent per row) ---
+#: Iterations of one facet ascent: this many per row of the polytope, plus a constant.
+FACET_ASCENT_ITERATIONS_PER_ROW = 10
+FACET_ASCENT_ITERATIONS = 50
+#: Newton steps towards each facet's analytic centre.
+FACET_CENTRE_ITERATIONS = 5
+#: Norm below which a row, orthogonalised against the working set, counts as dependent on it.
+FACET_DEPENDENT_ROW = 1e-11
+#: Norm of the projected objective (unit rows) below which the ascent is stationary on its face. Below
+#: it the direction is mostly rounding (not orthogonal to the working set); over the box it changes the
+#: objective by less than 6e-9 (nθ ≤ 8), within MEMBERSHIP_TOL.
+FACET_STATIONARY = 1e-9
+#: Multipliers below −this are negative (the dropped row may still be left for ascent).
+FACET_MULTIPLIER_SIGN = 1e-11
+#: A row blocks a direction d only when a_iᵀd exceeds this times |d|: a row whose part orthogonal to
+#: the working set is smaller is dependent on it (and meets d only by rounding), so this stays above
+#: ``FACET_DEPENDENT_ROW``. Passing such a row violates it by at most this times the step.
+FACET_BLOCKING = 1e-10
+#: A step shorter than this (scaled units) is degenerate, and Bland's rule picks the row to drop.
+FACET_DEGENERATE_STEP = 1e-14
+#: Relative difference under which two rays meet rows at the same distance (no unique first row).
+FACET_RAY_TIE = 1e-12
+#: Relative pivot below which Gaussian elimination reports a singular matrix.
+FACET_PIVOT = 1e-14
+#: Fraction of the distance to the nearest row that one Newton step may travel.
+FACET_NEWTON_DAMPING = 0.9
+#: Newton decrement below which the analytic-centre iteration stops.
+FACET_NEWTON_DECREMENT = 1e-6
+
+
 @dataclass(frozen=True)
 class SolverSettings:
     """Limits and options of :func:`services.explicit.solve`.

@@ -8,39 +8,27 @@ import numba
 import numpy as np
 
 from ._lp import linprog
-from ._settings import RADIUS_TOL, REDUNDANCY_TOL
+from ._settings import (
+    FACET_ASCENT_ITERATIONS,
+    FACET_ASCENT_ITERATIONS_PER_ROW,
+    FACET_BLOCKING,
+    FACET_CENTRE_ITERATIONS,
+    FACET_DEGENERATE_STEP,
+    FACET_DEPENDENT_ROW,
+    FACET_MULTIPLIER_SIGN,
+    FACET_NEWTON_DAMPING,
+    FACET_NEWTON_DECREMENT,
+    FACET_PIVOT,
+    FACET_RAY_TIE,
+    FACET_STATIONARY,
+    RADIUS_TOL,
+    REDUNDANCY_TOL,
+)
 
 #: Upper bound on the Chebyshev radius in the LPs, which keeps them bounded for unbounded sets.
 _RADIUS_CAP = 10.0
 #: Rows with a smaller norm are constant: 0 ≤ b.
 _ZERO_ROW = 1e-12
-#: Iterations of one facet ascent: this many per row of the polytope, plus a constant.
-_ASCENT_ITERATIONS_PER_ROW = 10
-_ASCENT_ITERATIONS = 50
-#: Newton steps towards each facet's analytic centre.
-_CENTRE_ITERATIONS = 5
-#: Norm below which a row, orthogonalised against the working set, counts as dependent on it.
-_DEPENDENT_ROW = 1e-11
-#: Norm of the projected objective (unit rows) below which the ascent is stationary on its face. Below
-#: it the direction is mostly rounding (not orthogonal to the working set); over the box it changes the
-#: objective by less than 6e-9 (nθ ≤ 8), within ``MEMBERSHIP_TOL``.
-_STATIONARY = 1e-9
-#: Multipliers below −this are negative (the dropped row may still be left for ascent).
-_MULTIPLIER_SIGN = 1e-11
-#: A row blocks a direction d only when a_iᵀd exceeds this times |d|: a row whose part orthogonal to
-#: the working set is smaller is dependent on it (and meets d only by rounding), so this stays above
-#: ``_DEPENDENT_ROW``. Passing such a row violates it by at most this times the step.
-_BLOCKING = 1e-10
-#: A step shorter than this (scaled units) is degenerate, and Bland's rule picks the row to drop.
-_DEGENERATE_STEP = 1e-14
-#: Relative difference under which two rays meet rows at the same distance (no unique first row).
-_RAY_TIE = 1e-12
-#: Relative pivot below which Gaussian elimination reports a singular matrix.
-_PIVOT = 1e-14
-#: Fraction of the distance to the nearest row that one Newton step may travel.
-_NEWTON_DAMPING = 0.9
-#: Newton decrement below which the analytic-centre iteration stops.
-_NEWTON_DECREMENT = 1e-6
 
 
 def normalise(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
@@ -150,9 +138,9 @@ def facets_by_ascent(A: np.ndarray, b: np.ndarray, center: np.ndarray) -> tuple[
         return _as_arrays(facets(A, b), A.shape[1])
     A = np.ascontiguousarray(A, dtype=float)
     status, points = _irredundant(A, beta, REDUNDANCY_TOL, _RADIUS_CAP,
-                                  _ASCENT_ITERATIONS_PER_ROW * A.shape[0] + _ASCENT_ITERATIONS)
+                                  FACET_ASCENT_ITERATIONS_PER_ROW * A.shape[0] + FACET_ASCENT_ITERATIONS)
     rows = np.flatnonzero(status == 1)
-    points = center + _facet_centres(A, beta, rows, points, _CENTRE_ITERATIONS)[rows]
+    points = center + _facet_centres(A, beta, rows, points, FACET_CENTRE_ITERATIONS)[rows]
     failed = np.flatnonzero(status < 0)
     if failed.size:
         more_rows, more_points = _as_arrays(facets(A, b, failed), A.shape[1])
@@ -205,7 +193,7 @@ def _add_row(A: np.ndarray, i: int, k: int, Q: np.ndarray, R: np.ndarray) -> boo
     for c in range(n):
         norm += v[c] * v[c]
     norm = np.sqrt(norm)
-    if norm < _DEPENDENT_ROW:
+    if norm < FACET_DEPENDENT_ROW:
         return False
     R[k, k] = norm
     for c in range(n):
@@ -258,7 +246,7 @@ def _ascend(A, beta, alive, j, cap, cut_tol, max_iter, y, W, k, Q, R, in_w, Ay, 
                     d[c] -= h[s] * Q[s, c]
             for c in range(n):
                 d_norm2 += d[c] * d[c]
-        if d_norm2 <= _STATIONARY * _STATIONARY:
+        if d_norm2 <= FACET_STATIONARY * FACET_STATIONARY:
             # a_j = Σ λ_r a_{W[r]}: back-substitute through the triangular R.
             for s in range(k - 1, -1, -1):
                 acc = h[s]
@@ -269,11 +257,11 @@ def _ascend(A, beta, alive, j, cap, cut_tol, max_iter, y, W, k, Q, R, in_w, Ay, 
             if degenerate:
                 least = m
                 for r in range(k):
-                    if lam[r] < -_MULTIPLIER_SIGN and W[r] < least:
+                    if lam[r] < -FACET_MULTIPLIER_SIGN and W[r] < least:
                         least = W[r]
                         q = r
             else:
-                low = -_MULTIPLIER_SIGN
+                low = -FACET_MULTIPLIER_SIGN
                 for r in range(k):
                     if lam[r] < low:
                         low = lam[r]
@@ -298,7 +286,7 @@ def _ascend(A, beta, alive, j, cap, cut_tol, max_iter, y, W, k, Q, R, in_w, Ay, 
             for c in range(n):
                 acc += A[i, c] * d[c]
             Ad[i] = acc
-            if acc <= _BLOCKING * d_norm:
+            if acc <= FACET_BLOCKING * d_norm:
                 continue
             bound = beta[i] + cap if i == j else beta[i]
             t = max(bound - Ay[i], 0.0) / acc
@@ -312,7 +300,7 @@ def _ascend(A, beta, alive, j, cap, cut_tol, max_iter, y, W, k, Q, R, in_w, Ay, 
         for i in range(m):
             if alive[i] and not in_w[i]:
                 Ay[i] += step * Ad[i]
-        degenerate = step * d_norm < _DEGENERATE_STEP
+        degenerate = step * d_norm < FACET_DEGENERATE_STEP
         if Ay[j] > beta[j] + cut_tol:
             return 1, k
         W[k] = blocking
@@ -339,13 +327,13 @@ def _irredundant(A, beta, cut_tol, cap, max_iter):
             c = 0.0
             for col in range(n):
                 c += A[i, col] * A[j, col]
-            if c > _BLOCKING:
+            if c > FACET_BLOCKING:
                 t = beta[i] / c
-                if t < first * (1.0 - _RAY_TIE):
+                if t < first * (1.0 - FACET_RAY_TIE):
                     first = t
                     hit = i
                     unique = True
-                elif t <= first * (1.0 + _RAY_TIE):
+                elif t <= first * (1.0 + FACET_RAY_TIE):
                     unique = False
         if hit >= 0 and unique and status[hit] == 0:
             status[hit] = 1
@@ -407,7 +395,7 @@ def _solve(M: np.ndarray, r: np.ndarray) -> tuple[bool, np.ndarray]:
         for i in range(c + 1, n):
             if abs(M[i, c]) > abs(M[p, c]):
                 p = i
-        if abs(M[p, c]) <= _PIVOT * big:
+        if abs(M[p, c]) <= FACET_PIVOT * big:
             return False, x
         if p != c:
             for k in range(n):
@@ -468,11 +456,11 @@ def _newton_centre(A, beta, rows, on, y, iterations):
                 rate += A[i, c] * solution[c]
                 slack -= A[i, c] * y[c]
             if rate > 0.0:
-                reach = min(reach, _NEWTON_DAMPING * slack / rate)
+                reach = min(reach, FACET_NEWTON_DAMPING * slack / rate)
         for c in range(n):
             decrease += rhs[c] * solution[c]
             y[c] += reach * solution[c]
-        if decrease < _NEWTON_DECREMENT:
+        if decrease < FACET_NEWTON_DECREMENT:
             break
     return y
 
