@@ -49,7 +49,7 @@ import numpy as np
 
 from ._settings import ESO_BANDWIDTH_HZ
 from .params import PAPER_A, PaperAParameters
-from .pdob import carried_current, carried_current_weight
+from .pdob import carried_current, drive_current_weight
 
 
 class ExtendedStateObserver:
@@ -74,8 +74,7 @@ class ExtendedStateObserver:
         self._Phi = np.array([[A, T_s], [0.0, 1.0]])
         self._Gamma = np.array([params.B, 0.0])
         self.current_weight = (
-            carried_current_weight(T_s, params.T_s_current, params.current_bandwidth_hz)
-            if current_weight is None else float(current_weight)
+            drive_current_weight(params) if current_weight is None else float(current_weight)
         )
         self.reset()
 

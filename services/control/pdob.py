@@ -144,6 +144,11 @@ def carried_current_weight(T_s: float, delay: float, bandwidth_hz: float) -> flo
     return (g - r) / (1.0 - r)
 
 
+def drive_current_weight(params: PaperAParameters) -> float:
+    """w of (24') for the drive's current loop in ``params`` (bandwidth, one T_s_current of delay)."""
+    return carried_current_weight(params.T_s, params.T_s_current, params.current_bandwidth_hz)
+
+
 def carried_current(i_q_end: float, i_q_start: float, weight: float) -> float:
     """ī of (24'): the q current carried over a period, from its end and start samples (A)."""
     return (1.0 - weight) * i_q_end + weight * i_q_start
@@ -176,7 +181,7 @@ class PDOB:
     Each period: :meth:`observe` with the measured speed, angle and q current, then :meth:`apply` with
     the compensation u_c(k) chosen (by the MPC, or by (19')). The current carried over the period
     that just ended is estimated from the measured i_q by (24'), with ``current_weight`` w
-    (default: :func:`carried_current_weight` for the drive's current loop in ``params``).
+    (default: :func:`drive_current_weight` of ``params``).
     """
 
     def __init__(
@@ -188,8 +193,7 @@ class PDOB:
         self.params = params
         self.harmonics = tuple(params.harmonics if harmonics is None else harmonics)
         self.current_weight = (
-            carried_current_weight(params.T_s, params.T_s_current, params.current_bandwidth_hz)
-            if current_weight is None else float(current_weight)
+            drive_current_weight(params) if current_weight is None else float(current_weight)
         )
         self.reset()
 

@@ -15,6 +15,7 @@ from services.control.pdob import (
     carried_current,
     carried_current_weight,
     compensation_bounds,
+    drive_current_weight,
     regressor,
 )
 from services.control.pi import PISpeedController
@@ -168,7 +169,7 @@ def test_on_the_drive_the_carried_current_beats_the_end_sample_and_the_command()
     pi = PISpeedController()
     drive.reset()
     sample, ref = drive.sample, 2000 / RPM_PER_RAD_S
-    weight = carried_current_weight(PAPER_A.T_s, PAPER_A.T_s_current, PAPER_A.current_bandwidth_hz)
+    weight = drive_current_weight(PAPER_A)
     errors = {"carried": [], "end": [], "command": []}
     for _ in range(800):
         u = pi.update(sample, ref)

@@ -15,7 +15,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from services.control.empsc import APPLIED_OUTPUTS, SIGMA_NAMES, SigmaBox, build_empsc_problem
 from services.control.params import PAPER_A, PaperAParameters
-from services.control.pdob import carried_current_weight
+from services.control.pdob import drive_current_weight
 
 from . import BuiltController, Kind, SpecBase
 
@@ -97,8 +97,7 @@ def build(spec: PmsmEmpscSpec) -> BuiltController:
                 "regressor": "φ = [1, sin nθ_e, cos nθ_e for n in harmonics]",
                 "current_input": "ī(k) = (1 − w) i_q(k+1) + w i_q(k), the measured q current carried "
                 "over period k (24')",
-                "carried_current_weight": carried_current_weight(
-                    params.T_s, params.T_s_current, params.current_bandwidth_hz),
+                "carried_current_weight": drive_current_weight(params),
             },
             "sigma": {
                 "names": list(SIGMA_NAMES),
