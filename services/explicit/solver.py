@@ -267,12 +267,19 @@ class _Explorer:
         for step in _STEPS:
             s = point + step * normal
             if not self._in_parameter_set(s):
+                if self._in_parameter_set(point + _STEPS[-1] * normal):
+                    continue
                 self.boundary.append((normal, float(region.b[row])))
                 return
             neighbour = self._region_at(s, guess, opposite)
             # piqp may "solve" a QP that is infeasible by less than its tolerance, leaving no region
             # to identify: then the LP decides (an infeasible verdict was already LP-confirmed).
             if neighbour == _INFEASIBLE or (neighbour is None and not self.point_solver.feasible(s)):
+                # A facet point near a corner of the neighbour can step past the neighbour's far side
+                # and out of 𝓕 (MPQP1 #50: a sliver 7e-4 wide): the facet bounds 𝓕 only when the
+                # shortest step leaves 𝓕 too.
+                if step != _STEPS[-1] and self.point_solver.feasible(point + _STEPS[-1] * normal):
+                    continue
                 self.boundary.append((normal, float(region.b[row])))
                 return
             if neighbour is None:

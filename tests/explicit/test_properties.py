@@ -20,9 +20,6 @@ laws. Bad input raises ``InvalidProblemError`` up front.
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -30,12 +27,7 @@ from hypothesis import strategies as st
 from scipy.optimize import linprog
 
 from services.explicit import MPQP, InvalidProblemError, solve
-
-try:
-    from tests.explicit.oracle import PiqpOracle, feasibility_margin, kkt_residual, relative_error, solve_qp
-except ModuleNotFoundError:  # pytest started without the repository root on sys.path
-    sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
-    from tests.explicit.oracle import PiqpOracle, feasibility_margin, kkt_residual, relative_error, solve_qp
+from tests.explicit.oracle import PiqpOracle, feasibility_margin, kkt_residual, relative_error, solve_qp
 
 #: The relative agreement the issue asks for.
 REL_TOL = 1e-6

@@ -17,6 +17,7 @@ from services.explicit import (
     TimeLimitExceeded,
     solve,
 )
+from tests.explicit.oracle import kkt_residual
 
 
 def saturation_problem() -> MPQP:
@@ -125,19 +126,20 @@ def test_bad_problems_rejected_up_front(change: dict, message: str) -> None:
         MPQP(**data)
 
 
+def _mpqp1_problem(number: int) -> MPQP:
+    """Problem ``number`` (1-based) of the shared MPQP1 set; the test is skipped when the set is absent."""
+    from tests.benchmarks.mpqp1 import MPQP1_PATH, load_mpqp1
+
+    if not MPQP1_PATH.exists():
+        pytest.skip(f"benchmark data not found at {MPQP1_PATH}")
+    return load_mpqp1()[number - 1].problem
+
+
 def test_feasible_set_keeps_only_supporting_facets() -> None:
     """MPQP1 #12 (rows scaled to 1e7): every parameter that admits a feasible z lies in 𝓕."""
-    import pathlib
-
     from services.explicit.online import is_feasible
 
-    path = pathlib.Path(__file__).resolve().parents[2].parent / "shared/benchmarks/mpqp1/mpqp1.mat"
-    if not path.exists():
-        pytest.skip(f"benchmark data not found at {path}")
-    from tests.benchmarks.mpqp1 import load_mpqp1
-
-    problem = load_mpqp1()[11]
-    problem = getattr(problem, "problem", problem)
+    problem = _mpqp1_problem(12)
     law = solve(problem)
     rng = np.random.default_rng(5)
     thetas = rng.uniform(problem.theta_min, problem.theta_max, (200, problem.ntheta))
@@ -147,6 +149,19 @@ def test_feasible_set_keeps_only_supporting_facets() -> None:
     assert feasible.sum() > 50
     np.testing.assert_array_equal(in_F, feasible)
     np.testing.assert_array_equal(in_region, feasible)
+
+
+def test_sliver_along_the_feasible_set_is_found() -> None:
+    """MPQP1 #50: the region of 𝒜 = {5, 8} is a triangle 7e-4 wide (scaled) with two sides on ∂𝓕. The step
+    from its only neighbour's facet point, near a corner, passes it and leaves 𝓕; the facet must not be
+    taken for a side of 𝓕. ppopt finds the same 18 regions."""
+    problem = _mpqp1_problem(50)
+    law = solve(problem)
+    assert law.n_regions == 18
+    sliver = [r for r in law.regions if r.active_set == (5, 8)]
+    assert len(sliver) == 1
+    centre = sliver[0].center
+    assert kkt_residual(problem, centre, law(centre)) < 1e-9
 
 
 @pytest.mark.parametrize("ntheta", [2, 5, 8])
