@@ -8,7 +8,13 @@ from services.bus import add_zenoh_arguments, config_from_args, open_session, va
 from services.emulator._settings import LOCKSTEP_COMMAND_TIMEOUT_S, SAFE_AFTER_PERIODS, START_TIMEOUT_S
 from services.emulator.node import NO_RUNTIME, EmulatorNode, EmulatorOptions
 from services.plants import LoadProfile, PMSMDrive
-from services.runtime.process import add_process_arguments, printer, stop_on_signals, tune_process
+from services.runtime.process import (
+    add_process_arguments,
+    cpu_latency_request,
+    printer,
+    stop_on_signals,
+    tune_process,
+)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -69,7 +75,8 @@ def register_serve(serve_subparsers: argparse._SubParsersAction) -> None:
 
 
 def _serve_pmsm(args: argparse.Namespace) -> int:
-    tune_process(args, printer())
+    report = printer()
+    tune_process(args, report)
     stop = stop_on_signals()
     drive = PMSMDrive(seed=args.seed, load=LoadProfile(args.load_nm, args.load_from, args.load_to))
     options = EmulatorOptions(
@@ -83,6 +90,7 @@ def _serve_pmsm(args: argparse.Namespace) -> int:
         truth=not args.no_truth,
         handler=args.handler,
     )
-    with open_session(config_from_args(args)) as session:
-        summary = EmulatorNode(session, args.drive, drive, options, printer()).run(stop)
+    with cpu_latency_request(args, report) as request, open_session(config_from_args(args)) as session:
+        options.cpu_latency_held = request.held
+        summary = EmulatorNode(session, args.drive, drive, options, report).run(stop)
     return 1 if summary["reason"] == NO_RUNTIME else 0

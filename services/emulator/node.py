@@ -77,6 +77,7 @@ class EmulatorOptions:
     handler: str = "callback"  # how commands are received: "callback" or "channel" (FIFO, polled)
     truth: bool = True
     status_every: int = STATUS_EVERY_PERIODS
+    cpu_latency_held: bool = False  # whether the process holds a CPU-latency request (its status says)
 
 
 def truth_message(seq: int, batch: TruthBatch) -> Truth:
@@ -260,6 +261,7 @@ class EmulatorNode:
             "wall_s": time.perf_counter() - self._loop_started if self._loop_started else 0.0,
             "wait_s": self._wait_ns * 1e-9,
             "physics_s": self._physics_ns * 1e-9,
+            "cpu_latency_held": float(self.options.cpu_latency_held),
         }
         return Status(
             seq=self._status_seq,
@@ -327,6 +329,7 @@ class EmulatorNode:
         self.report(
             f"emulator: running drive {self.drive_id} in {o.mode} mode"
             + (f" for {n} periods" if n is not None else "")
+            + f", CPU-latency request {'held' if o.cpu_latency_held else 'not held'}"
         )
         started = self._loop_started = time.perf_counter()
         tick = started

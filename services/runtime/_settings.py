@@ -16,6 +16,12 @@ STATUS_PERIOD_S = 0.25
 LATENCY_BIN_NS = 2000
 LATENCY_BINS = 10_000
 LATENCY_QUANTILES = (0.5, 0.99)
+#: Linux PM QoS: while a loop node runs it asks that no CPU take longer than this (µs) to wake up,
+#: through the device below (what cyclictest does). 0 keeps idle CPUs polling instead of halting: on
+#: a VM whose cpuidle driver is haltpoll, each Zenoh hop otherwise pays a VM exit and re-entry
+#: (README, "The loop over Zenoh").
+CPU_LATENCY_TARGET_US = 0
+CPU_LATENCY_DEVICE = "/dev/cpu_dma_latency"
 #: How long the main thread sleeps between status checks (s).
 TICK_S = 0.05
 

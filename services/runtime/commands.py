@@ -15,7 +15,13 @@ from services.runtime._settings import DEFAULT_SPEED_RPM, SWAP_TIMEOUT_S
 from services.runtime.artefacts import ArtefactUnavailable, ControllerRef, load_artefact, serve_artefacts
 from services.runtime.controller import RuntimeController, UnsupportedArtefact, build_controller
 from services.runtime.node import RuntimeNode, RuntimeOptions, SpeedReference, swap_key
-from services.runtime.process import add_process_arguments, printer, stop_on_signals, tune_process
+from services.runtime.process import (
+    add_process_arguments,
+    cpu_latency_request,
+    printer,
+    stop_on_signals,
+    tune_process,
+)
 from services.synthesis._settings import DEFAULT_STORE
 
 #: Environment variable holding the synthesis service's bearer token, when reads need one.
@@ -87,7 +93,7 @@ def _serve_runtime(args: argparse.Namespace) -> int:
     report = printer()
     tune_process(args, report)
     stop = stop_on_signals()
-    with open_session(config_from_args(args)) as session:
+    with cpu_latency_request(args, report) as request, open_session(config_from_args(args)) as session:
         load = _loader(args, session)
         try:
             controller = load(ControllerRef.parse(args.controller))
@@ -95,7 +101,11 @@ def _serve_runtime(args: argparse.Namespace) -> int:
             print(f"runtime: refusing to start: {error}", file=sys.stderr, flush=True)
             return 2
         options = RuntimeOptions(
-            handler=args.handler, express=args.express, inject_loss=args.inject_loss, loss_seed=args.loss_seed
+            handler=args.handler,
+            express=args.express,
+            inject_loss=args.inject_loss,
+            loss_seed=args.loss_seed,
+            cpu_latency_held=request.held,
         )
         node = RuntimeNode(
             session, args.drive, controller, SpeedReference(args.speed_rpm), load, options, report

@@ -77,6 +77,7 @@ class RuntimeOptions:
     inject_loss: float = 0.0  # fraction of measurements dropped on arrival (fault injection)
     loss_seed: int = 0
     status_period: float = STATUS_PERIOD_S
+    cpu_latency_held: bool = False  # whether the process holds a CPU-latency request (its status says)
 
 
 @dataclass
@@ -238,6 +239,7 @@ class RuntimeNode:
                 "undecodable": c.undecodable,
                 "injected_drops": c.injected_drops,
                 "swaps": c.swaps,
+                "cpu_latency_held": int(self.options.cpu_latency_held),
             }
             label = self.active.label
             period = self.active.params.T_s
@@ -291,7 +293,8 @@ class RuntimeNode:
         status = self._publish_status()
         self.report(
             f"runtime: ready on drive {self.drive} with {status.controller} "
-            f"(handler {self.options.handler}, express {express})"
+            f"(handler {self.options.handler}, express {express}, "
+            f"CPU-latency request {'held' if self.options.cpu_latency_held else 'not held'})"
         )
         try:
             while not stop.is_set():

@@ -4,20 +4,28 @@ and :class:`Children`, how an orchestrator (the demo, the loop benchmark) runs n
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import pathlib
 import signal
 import socket
+import struct
 import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 
 import numpy as np
 
 from services.bus._settings import LOOPBACK
-from services.runtime._settings import LATENCY_BIN_NS, LATENCY_BINS, LATENCY_QUANTILES
+from services.runtime._settings import (
+    CPU_LATENCY_DEVICE,
+    CPU_LATENCY_TARGET_US,
+    LATENCY_BIN_NS,
+    LATENCY_BINS,
+    LATENCY_QUANTILES,
+)
 
 #: Root of the repository (children run from it, with it importable).
 REPO_ROOT = pathlib.Path(__file__).resolve().parents[2]
@@ -75,6 +83,13 @@ def add_process_arguments(group: argparse._ArgumentGroup) -> None:
     group.add_argument(
         "--nice", type=int, default=None, metavar="N", help="set the process' nice value (negative: favoured)"
     )
+    group.add_argument(
+        "--no-cpu-latency-request",
+        dest="cpu_latency_request",
+        action="store_false",
+        help=f"do not hold a {CPU_LATENCY_TARGET_US} µs CPU-latency request on {CPU_LATENCY_DEVICE} "
+        "(held by default: idle CPUs then poll instead of halting, so wake-ups are fast)",
+    )
 
 
 def tune_process(args: argparse.Namespace, report: Callable[[str], None]) -> None:
@@ -99,6 +114,87 @@ def tune_process(args: argparse.Namespace, report: Callable[[str], None]) -> Non
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.rt_priority))
         except OSError as error:
             report(f"SCHED_FIFO priority {args.rt_priority} refused ({error}): running unprioritised")
+
+
+class CpuLatencyRequest:
+    """A Linux PM QoS CPU-latency request, in force while this object is open.
+
+    Writing a 32-bit target (µs) to ``/dev/cpu_dma_latency`` asks every CPU to wake from idle
+    within it, for as long as the file stays open; the kernel drops the request when it is closed,
+    also when the process dies. With a target of 0 the idle CPUs poll: the cores of a loop node wake
+    in well under a µs for the next message instead of paying a halt (on a VM, an exit to the host).
+    Opening needs root (or the device's permissions); without them the request is not held, the
+    reason is in :attr:`warning`, and the node runs on without it.
+    """
+
+    def __init__(
+        self, target_us: int = CPU_LATENCY_TARGET_US, path: str | os.PathLike[str] = CPU_LATENCY_DEVICE
+    ) -> None:
+        self.target_us = target_us
+        self.path = pathlib.Path(path)
+        self.warning = ""
+        self._fd: int | None = None
+
+    @property
+    def held(self) -> bool:
+        return self._fd is not None
+
+    def open(self) -> bool:
+        """Make the request; returns whether it is held."""
+        if self._fd is None:
+            try:
+                fd = os.open(self.path, os.O_WRONLY)
+            except OSError as error:
+                self.warning = self._why(error)
+                return False
+            try:
+                os.write(fd, struct.pack("=i", self.target_us))
+            except OSError as error:
+                os.close(fd)
+                self.warning = self._why(error)
+                return False
+            self._fd, self.warning = fd, ""
+        return True
+
+    def close(self) -> None:
+        """Withdraw the request."""
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+
+    def _why(self, error: OSError) -> str:
+        return (
+            f"CPU-latency request of {self.target_us} µs not held ({self.path}: {error.strerror or error}); "
+            "idle CPUs may halt between messages, which slows the loop"
+        )
+
+    def __enter__(self) -> CpuLatencyRequest:
+        self.open()
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        self.close()
+
+
+@contextlib.contextmanager
+def cpu_latency_request(
+    args: argparse.Namespace, report: Callable[[str], None], path: str | os.PathLike[str] = CPU_LATENCY_DEVICE
+) -> Iterator[CpuLatencyRequest]:
+    """Around a node's run: the request unless ``--no-cpu-latency-request`` (:func:`add_process_arguments`);
+    a refusal is reported in one line, and the node runs on without it."""
+    request = CpuLatencyRequest(path=path)
+    if args.cpu_latency_request and not request.open():
+        report(f"warning: {request.warning}")
+    try:
+        yield request
+    finally:
+        request.close()
+
+
+def read_cpu_latency_target(path: str | os.PathLike[str] = CPU_LATENCY_DEVICE) -> int:
+    """The CPU-latency target in force (µs): the smallest of every process' request, or the default."""
+    with open(path, "rb") as device:
+        return struct.unpack("=i", device.read(4))[0]
 
 
 class Children:

@@ -15,6 +15,10 @@
   the low-latency transport, nice −15, SCHED_FIFO (alone, with express, with the channel), and all
   of them. A period the emulator itself starts more than T_s/2 late (its physics or the OS) is an
   overrun, counted apart.
+- **CPU-latency request**: both nodes hold a 0 µs PM QoS request by default (services.runtime.process.
+  CpuLatencyRequest), so idle CPUs poll rather than halt; each run records whether each node held it,
+  and the "no CPU-latency request" variants run without. The target in force before the runs is
+  recorded too: another process holding a request of its own makes those variants poll all the same.
 
 The controller is the shipped paper-a-empsc when the store holds it, else a short-horizon EMPSC
 compiled into a scratch store (its look-up is cheaper, which flatters nothing but the runtime's share).
@@ -31,7 +35,7 @@ import tempfile
 import time
 
 from services.runtime.artefacts import ArtefactUnavailable, ControllerRef, load_from_store
-from services.runtime.process import ENV_SWITCH_INTERVAL, Children, free_port
+from services.runtime.process import ENV_SWITCH_INTERVAL, Children, free_port, read_cpu_latency_target
 from services.synthesis._settings import DEFAULT_STORE
 from tests.integration.loop import compile_store
 
@@ -45,13 +49,16 @@ DRIVE = "bench"
 #: Bounds of the waits (s).
 READY_TIMEOUT_S = 120.0
 RUN_TIMEOUT_S = 900.0
+#: The nodes' option that leaves idle CPUs free to halt (no PM QoS request).
+NO_REQUEST = "--no-cpu-latency-request"
 #: name -> (emulator options, runtime options) of the lockstep runs.
 LOCKSTEP_VARIANTS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "with truth": ((), ()),
     "without truth": (("--no-truth",), ()),
     "with truth, low-latency transport": (("--zenoh-low-latency",), ("--zenoh-low-latency",)),
+    "with truth, no CPU-latency request": ((NO_REQUEST,), (NO_REQUEST,)),
 }
-QUICK_LOCKSTEP = ("with truth",)
+QUICK_LOCKSTEP = ("with truth", "with truth, no CPU-latency request")
 #: SCHED_FIFO priority of the variants that ask for one (both nodes).
 RT_PRIORITY = "50"
 #: name -> (emulator options, runtime options, environment of both). Two cores here: the emulator on
@@ -59,6 +66,7 @@ RT_PRIORITY = "50"
 #: 0.1 ms in both nodes.
 VARIANTS: dict[str, tuple[tuple[str, ...], tuple[str, ...], dict[str, str]]] = {
     "baseline (callback, sleep pacing)": ((), (), {}),
+    "baseline, no CPU-latency request": ((NO_REQUEST,), (NO_REQUEST,), {}),
     "express publishers": (("--express",), ("--express",), {}),
     "busy-wait pacing": (("--busy-wait",), (), {}),
     "channel handler (runtime)": ((), ("--handler", "channel"), {}),
@@ -109,6 +117,18 @@ def _runtime_p99(children: Children, name: str) -> float | None:
     return float(found.group(1)) * 1e-6 if found else None
 
 
+def _runtime_held(children: Children, name: str) -> bool:
+    return "CPU-latency request held" in children.output(name)
+
+
+def _target_in_force() -> int | None:
+    """The CPU-latency target (µs) before a run, None where it cannot be read."""
+    try:
+        return read_cpu_latency_target()
+    except OSError:
+        return None
+
+
 def run_loop(
     folder: pathlib.Path,
     store: pathlib.Path,
@@ -120,6 +140,7 @@ def run_loop(
 ) -> dict:
     """One runtime and one emulator process; stops the emulator after ``wall_limit`` s if given."""
     children = Children(folder)
+    target_before = _target_in_force()
     zenoh_args = ("--zenoh-port", str(free_port()))
     try:
         children.start(
@@ -158,7 +179,12 @@ def run_loop(
         emulator.wait(timeout=RUN_TIMEOUT_S)
         children.stop("runtime")
         summary = _summary(children, "emulator")
+        summary["cpu_latency_target_before_us"] = target_before
         summary["runtime_compute_p99_s"] = _runtime_p99(children, "runtime")
+        summary["cpu_latency_held"] = {
+            "emulator": bool(summary["cpu_latency_held"]),
+            "runtime": _runtime_held(children, "runtime"),
+        }
         return summary
     finally:
         children.stop_all()
@@ -179,6 +205,8 @@ def _lockstep(
         "round_trip_p50_s": s["latency_p50"],
         "round_trip_p99_s": s["latency_p99"],
         "runtime_compute_p99_s": s["runtime_compute_p99_s"],
+        "cpu_latency_held": s["cpu_latency_held"],
+        "cpu_latency_target_before_us": s["cpu_latency_target_before_us"],
     }
 
 
@@ -207,6 +235,8 @@ def _realtime(
         "latency_p99_s": s["latency_p99"],
         "runtime_compute_p99_s": s["runtime_compute_p99_s"],
         "safe_entries": s["safe_entries"],
+        "cpu_latency_held": s["cpu_latency_held"],
+        "cpu_latency_target_before_us": s["cpu_latency_target_before_us"],
     }
 
 
@@ -258,6 +288,13 @@ def _us(value: float | None) -> str:
     return "-" if value is None else f"{value * 1e6:.0f}"
 
 
+def _request(r: dict) -> str:
+    """Which nodes held the CPU-latency request, and the target in force before the run (µs)."""
+    held = "+".join(node[0] for node, yes in r["cpu_latency_held"].items() if yes) or "none"
+    before = r["cpu_latency_target_before_us"]
+    return f"{held}/{'?' if before is None else before}"
+
+
 def _print_table(results: dict) -> None:
     print(
         f"\ncontroller {results['controller']}, load average before/after "
@@ -266,24 +303,26 @@ def _print_table(results: dict) -> None:
     )
     print(
         f"{'lockstep':<34} {'periods/s':>10} {'w/o physics':>12} {'physics':>8} "
-        f"{'rt p50 µs':>10} {'rt p99 µs':>10}"
+        f"{'rt p50 µs':>10} {'rt p99 µs':>10} {'request':>14}"
     )
     for name, r in results["lockstep"].items():
         print(
             f"{name:<34} {r['periods_per_s']:>10.0f} {r['periods_per_s_without_physics'] or 0:>12.0f} "
-            f"{r['physics_share']:>8.0%} {_us(r['round_trip_p50_s']):>10} {_us(r['round_trip_p99_s']):>10}"
+            f"{r['physics_share']:>8.0%} {_us(r['round_trip_p50_s']):>10} {_us(r['round_trip_p99_s']):>10} "
+            f"{_request(r):>14}"
         )
     print(
         f"\n{'realtime, T_s = 0.5 ms':<34} {'periods/s':>10} {'missed':>8} {'overrun':>8} {'p50 µs':>8} "
-        f"{'p99 µs':>8} {'rt p99 µs':>10}"
+        f"{'p99 µs':>8} {'rt p99 µs':>10} {'request':>14}"
     )
     for name, r in results["realtime"].items():
         print(
             f"{name:<34} {r['periods_per_s']:>10.0f} {r['missed_fraction']:>8.2%} "
             f"{r['overrun_fraction']:>8.1%} "
-            f"{_us(r['latency_p50_s']):>8} {_us(r['latency_p99_s']):>8} {_us(r['runtime_compute_p99_s']):>10}"
+            f"{_us(r['latency_p50_s']):>8} {_us(r['latency_p99_s']):>8} "
+            f"{_us(r['runtime_compute_p99_s']):>10} {_request(r):>14}"
         )
-    print()
+    print("request: which nodes held the CPU-latency request (e, r) / the target in force before, µs\n")
     for key, t in results["targets"].items():
         print(f"{key}: best {t['best']:.4g} against {t['target']:.4g}: {'met' if t['met'] else 'MISSED'}")
 
