@@ -7,8 +7,9 @@ The steps, in order:
    the live loop runs;
 3. the logger, the runtime and the emulator as separate processes, peers on loopback Zenoh;
 4. the scenario in lockstep: a step to 2000 rpm at t = 0, 0.1 Nm of load over [7 s, 9 s);
-5. session.mcap, then report.md, metrics.json and PNG plots in DIR, computed with
-   services.control.metrics from the recorded measurements and truth.
+5. session.mcap, then report.md, metrics.json and PNG plots in DIR: the session read back as a run
+   (services.reports.runlog.read_run), its figures of merit those of every report
+   (services.reports.summary.run_metrics) over the demo's steady window.
 
 Every child process is stopped on the way out, whatever happens (finally, SIGTERM/SIGINT, atexit).
 """
@@ -25,19 +26,16 @@ import sys
 import threading
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-
-from services.bus import Command, Measurement, Status, Truth, decode, drive_key, parse_key, peer_config
-from services.bus.keys import DriveKey
-from services.control import metrics
+from services.bus import Channel, Status, decode, drive_key, peer_config
 from services.control.params import PAPER_A, RPM_PER_RAD_S
 from services.control.pi import PISpeedController
-from services.control.simulation import RAD_S_PER_RPM, SimulationResult, run_scenario
-from services.logger.reader import McapSessionReader
+from services.control.simulation import SimulationResult, run_scenario
 from services.progress import ProgressBar
+from services.reports.runlog import LoggedRun, read_run
+from services.reports.summary import run_metrics
 from services.runtime.artefacts import ArtefactUnavailable, ControllerRef, load_from_store
 from services.runtime.process import Children, free_port
 from services.synthesis._settings import DEFAULT_STORE
@@ -62,6 +60,17 @@ RUN_TIMEOUT_S = 600.0
 PROGRESS_POLL_S = 0.2
 #: Length of the torque plot's window (s): a few electrical periods in steady state.
 TORQUE_PLOT_SPAN_S = 0.03
+#: The figures the demo reports: its name for each (rpm, %, s), and the RunMetrics field it is.
+REPORTED_METRICS = (
+    ("SR_rpm", "SR"),
+    ("SR_true_rpm", "SR_true"),
+    ("TRF_percent", "TRF"),
+    ("THD_percent", "THD"),
+    ("overshoot_rpm", "overshoot"),
+    ("settling_time_s", "settling"),
+    ("load_dip_rpm", "load_dip"),
+    ("load_recovery_s", "load_recovery"),
+)
 
 
 @dataclass(frozen=True)
@@ -113,85 +122,22 @@ def ensure_artefact(store: pathlib.Path, controller: str) -> str:
     return f"{loaded.manifest['name']}@{loaded.manifest['version']}"
 
 
-@dataclass
-class DriveSession:
-    """One drive's recorded messages, by channel (measurements and truth in sequence order)."""
-
-    drive: str
-    measurements: list[Measurement] = field(default_factory=list)
-    commands: list[Command] = field(default_factory=list)
-    truth: list[Truth] = field(default_factory=list)
-    statuses: list[Status] = field(default_factory=list)
-
-    @classmethod
-    def read(cls, path: pathlib.Path, drive: str) -> DriveSession:
-        s = cls(drive)
-        lists = {Measurement: s.measurements, Command: s.commands, Truth: s.truth, Status: s.statuses}
-        for logged in McapSessionReader(path).messages():
-            key = parse_key(logged.topic)
-            if isinstance(key, DriveKey) and key.drive == drive:
-                lists[type(logged.message)].append(logged.message)
-        s.measurements.sort(key=lambda m: m.seq)
-        s.truth.sort(key=lambda b: b.seq)
-        return s
-
-    def last_status(self, node: str) -> Status | None:
-        return next((status for status in reversed(self.statuses) if status.node == node), None)
+def scenario_config(sc: Scenario) -> dict[str, Any]:
+    """The scenario as services.control.simulation.run_scenario records it in a run's config."""
+    return {"speed_rpm": SPEED_RPM, "duration": sc.duration, "load_nm": LOAD_NM,
+            "load_from": sc.load_from, "load_to": sc.load_to}
 
 
-@dataclass(frozen=True)
-class Trace:
-    """What the metrics need of one run, live or offline (SI units)."""
-
-    t: np.ndarray
-    omega_m: np.ndarray
-    i_q_ref: np.ndarray
-    truth_t: np.ndarray
-    truth_omega_m: np.ndarray
-    truth_tau_m: np.ndarray
-    truth_i_a: np.ndarray
-
-    @classmethod
-    def from_simulation(cls, r: SimulationResult) -> Trace:
-        return cls(r.t, r.omega_m, r.i_q_ref, r.truth_t, r.truth_omega_m, r.truth_tau_m, r.truth_i_abc[:, 0])
-
-    @classmethod
-    def from_session(cls, s: DriveSession) -> Trace:
-        answered = {c.measurement_seq: c.i_q_ref for c in s.commands}
-        return cls(
-            t=np.array([m.t for m in s.measurements]),
-            omega_m=np.array([m.omega_m for m in s.measurements]),
-            i_q_ref=np.array([answered.get(m.seq, math.nan) for m in s.measurements]),
-            truth_t=np.concatenate([b.t for b in s.truth]),
-            truth_omega_m=np.concatenate([b.omega_m for b in s.truth]),
-            truth_tau_m=np.concatenate([b.tau_m for b in s.truth]),
-            truth_i_a=np.concatenate([[row[0] for row in b.i_abc] for b in s.truth]),
-        )
+def scenario_metrics(result: SimulationResult, sc: Scenario) -> dict[str, float]:
+    """Paper A's figures of merit of one run (rpm, %, s): services.reports.summary.run_metrics over the
+    demo's steady window, under the demo's names (REPORTED_METRICS)."""
+    m = run_metrics(result, steady=sc.steady)
+    return {name: getattr(m, attribute) for name, attribute in REPORTED_METRICS}
 
 
-def scenario_metrics(trace: Trace, sc: Scenario) -> dict[str, float]:
-    """Paper A's figures of merit of one run (rpm, %, s)."""
-    omega_ref = SPEED_RPM * RAD_S_PER_RPM
-    steady = metrics.steady_window(trace.t, *sc.steady)
-    steady_truth = metrics.steady_window(trace.truth_t, *sc.steady)
-    f_e = PAPER_A.p * omega_ref / (2.0 * math.pi)
-    before_load = trace.t < sc.load_from
-    load = metrics.load_step_response(trace.t, trace.omega_m, sc.load_from, sc.load_to)
-    return {
-        "SR_rpm": metrics.speed_ripple(trace.omega_m[steady]),
-        "SR_true_rpm": metrics.speed_ripple(trace.truth_omega_m[steady_truth]),
-        "TRF_percent": metrics.torque_ripple_factor(trace.truth_tau_m[steady_truth]),
-        "THD_percent": metrics.current_thd(trace.truth_t[steady_truth], trace.truth_i_a[steady_truth], f_e),
-        # both judged on the step alone: the load's release at load_to throws the speed above the
-        # reference, and the load itself takes it out of the band
-        "overshoot_rpm": metrics.overshoot(trace.t[before_load], trace.omega_m[before_load], omega_ref),
-        "settling_time_s": metrics.settling_time(trace.t[before_load], trace.omega_m[before_load], omega_ref),
-        "load_dip_rpm": load.dip,
-        "load_recovery_s": load.recovery_time,
-    }
-
-
-def write_plots(out: pathlib.Path, live: Trace, pi: Trace, label: str, sc: Scenario) -> list[pathlib.Path]:
+def write_plots(
+    out: pathlib.Path, live: SimulationResult, pi: SimulationResult, label: str, sc: Scenario
+) -> list[pathlib.Path]:
     """speed.png, load_step.png, torque.png; returns their paths."""
     import matplotlib
 
@@ -350,14 +296,16 @@ def run_demo(
         children.stop("runtime")
         children.stop("logger")  # closes session.mcap
         print("demo: waiting for the offline PI baseline", flush=True)
-        pi = Trace.from_simulation(baseline.result(timeout=RUN_TIMEOUT_S))
+        pi = baseline.result(timeout=RUN_TIMEOUT_S)
     finally:
         children.stop_all()
         pool.shutdown(cancel_futures=True)
         for number, handler in previous_handlers.items():
             signal.signal(number, handler)
-    session = DriveSession.read(session_path, DRIVE_ID)
-    live = Trace.from_session(session)
+    session = read_run(session_path, DRIVE_ID)
+    # a live session carries no run config: the demo states its scenario
+    live = session.result
+    live.config.update(scenario=scenario_config(sc), controller_name=label)
     n = int(round(duration / PAPER_A.T_s))
     report = {
         "scenario": {
@@ -372,9 +320,9 @@ def run_demo(
         "controller": label,
         "session": {
             "file": str(session_path),
-            "measurements": len(session.measurements),
-            "commands": len(session.commands),
-            "truth_batches": len(session.truth),
+            "measurements": session.messages[Channel.MEASUREMENT],
+            "commands": session.messages[Channel.COMMAND],
+            "truth_batches": session.messages[Channel.TRUTH],
             "expected_periods": n,
         },
         "loop": _loop_summary(session),
@@ -388,9 +336,9 @@ def run_demo(
     return report
 
 
-def _loop_summary(session: DriveSession) -> dict[str, Any]:
-    emulator = session.last_status("emulator")
-    runtime = session.last_status("runtime")
+def _loop_summary(session: LoggedRun) -> dict[str, Any]:
+    emulator = session.statuses.get("emulator")
+    runtime = session.statuses.get("runtime")
     summary: dict[str, Any] = {"wall_s": None, "periods_per_s": None, "emulator": None, "runtime": None}
     if emulator is not None:
         wall = emulator.counters.get("wall_s", 0.0)

@@ -20,12 +20,12 @@ import os
 import pathlib
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from mcap.reader import make_reader
 
-from services.bus import Channel, Command, Measurement, Truth, drive_key
+from services.bus import Channel, Command, Measurement, Status, Truth, drive_key
 from services.control.simulation import SimulationResult
 from services.logger import McapSessionReader, McapSessionWriter
 
@@ -84,11 +84,17 @@ def write_run(
 
 @dataclass(frozen=True)
 class LoggedRun:
-    """A run read back from MCAP: the arrays of a SimulationResult, the config, and the file."""
+    """A run read back from MCAP: the arrays of a SimulationResult, the config, and the file.
+
+    ``messages`` counts the messages recorded per channel (before matching by seq); ``statuses`` holds
+    each node's last status (a live session's counters and latencies; none in an offline run).
+    """
 
     path: pathlib.Path
     result: SimulationResult
     controller_label: str
+    messages: dict[Channel, int] = field(default_factory=dict)
+    statuses: dict[str, Status] = field(default_factory=dict)
 
 
 def read_config(path: str | os.PathLike[str]) -> dict:
@@ -111,6 +117,8 @@ def read_run(path: str | os.PathLike[str], drive: str | None = None) -> LoggedRu
     meas: dict[int, Measurement] = {}
     cmds: dict[int, Command] = {}
     truths: dict[int, Truth] = {}
+    statuses: dict[str, Status] = {}
+    counts = dict.fromkeys((Channel.MEASUREMENT, Channel.COMMAND, Channel.TRUTH), 0)
     for logged in reader.messages():
         parts = logged.topic.split("/")
         if drive is not None and (len(parts) < 3 or parts[2] != drive):
@@ -118,10 +126,15 @@ def read_run(path: str | os.PathLike[str], drive: str | None = None) -> LoggedRu
         message = logged.message
         if isinstance(message, Measurement):
             meas[message.seq] = message
+            counts[Channel.MEASUREMENT] += 1
         elif isinstance(message, Command):
             cmds[message.measurement_seq] = message
+            counts[Channel.COMMAND] += 1
         elif isinstance(message, Truth):
             truths[message.seq] = message
+            counts[Channel.TRUTH] += 1
+        elif isinstance(message, Status):
+            statuses[message.node] = message
     if not meas:
         raise ValueError(f"{path}: no measurement messages" + (f" of drive {drive!r}" if drive else ""))
     seqs = sorted(meas)
@@ -144,4 +157,4 @@ def read_run(path: str | os.PathLike[str], drive: str | None = None) -> LoggedRu
         truth_i_abc=cat("i_abc").reshape(-1, 3), truth_i_dq=cat("i_dq").reshape(-1, 2),
         config=read_config(path),
     )
-    return LoggedRun(path, result, label)
+    return LoggedRun(path, result, label, counts, statuses)

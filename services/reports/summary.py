@@ -4,7 +4,7 @@ Every number comes from :mod:`services.control.metrics`; this module only choose
 signals, the same way for every controller:
 
 - steady window: [STEADY_FROM, end of run), cut at the load's start when a load is applied; for a run
-  shorter than 2·STEADY_FROM, its second half;
+  shorter than 2·STEADY_FROM, its second half; a caller with its own scenario (the demo) may pass its own;
 - SR on the measured speed (the FOAW estimate the drive reports, as in paper A), the true-speed ripple
   beside it; TRF on the generated torque τ_m; THD on the true phase-a current;
 - overshoot and 2 % settling of the step from standstill at t = 0, over the record before the load;
@@ -79,10 +79,14 @@ class RunMetrics:
         return asdict(self)
 
 
-def _steady(duration: float, load_from: float | None, load_nm: float) -> tuple[float, float]:
-    end = duration
+def _before_load(duration: float, load_from: float | None, load_nm: float) -> float:
+    """End (s) of the record before the load: where the steady window and the step's record end."""
     if load_nm and load_from is not None:
-        end = min(end, load_from)
+        return min(duration, load_from)
+    return duration
+
+
+def _steady(end: float) -> tuple[float, float]:
     start = STEADY_FROM if end >= 2.0 * STEADY_FROM else end / 2.0
     return start, end
 
@@ -111,23 +115,33 @@ def _full_current_time(t: np.ndarray, at_limit: np.ndarray) -> float:
     return float(t[left[0]] - t[0])
 
 
-def run_metrics(result: SimulationResult, label: str = "", oracle: dict | None = None) -> RunMetrics:
-    """The figures of merit of a run (see the module docstring)."""
+def run_metrics(
+    result: SimulationResult,
+    label: str = "",
+    oracle: dict | None = None,
+    steady: tuple[float, float] | None = None,
+) -> RunMetrics:
+    """The figures of merit of a run (see the module docstring).
+
+    ``steady`` = (start, end) in s replaces the default steady window of SR, TRF, THD, the torque orders
+    and the steady means; the step response is judged before the load either way.
+    """
     scenario = result.config.get("scenario", {})
     duration = float(scenario.get("duration", result.t[-1] + PAPER_A.T_s))
     load_nm = float(scenario.get("load_nm", 0.0) or 0.0)
     load_from, load_to = scenario.get("load_from"), scenario.get("load_to")
     omega_ref = float(np.nanmedian(result.omega_ref))
     speed_rpm = float(scenario.get("speed_rpm", omega_ref * RPM_PER_RAD_S))
-    start, end = _steady(duration, load_from, load_nm)
+    step_end = _before_load(duration, load_from, load_nm)
+    start, end = _steady(step_end) if steady is None else steady
     meas = metrics.steady_window(result.t, start, end)
     true = metrics.steady_window(result.truth_t, start, end)
     f_e = PAPER_A.p * omega_ref / (2.0 * math.pi)
     spectrum = metrics.harmonic_spectrum(result.truth_t[true], result.truth_i_abc[true, 0], f_e)
     at_limit = np.abs(result.i_q_ref) >= PAPER_A.i_q_max - CLAMP_TOL
     # the step response is judged on the record before the load, so the load dip is not "unsettled"
-    before = result.t < end
-    before_true = result.truth_t < end
+    before = result.t < step_end
+    before_true = result.truth_t < step_end
     load = {}
     if load_nm and load_from is not None:
         response = metrics.load_step_response(result.t, result.omega_m, load_from, load_to)

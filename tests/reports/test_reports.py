@@ -156,3 +156,18 @@ def test_a_session_without_run_config_is_reported_from_its_messages(
     (m,) = build_report([path], tmp_path / "report", plots=False)["metrics"]
     assert m.label == f"paper-a-empsc@2 {SPEED_RPM:g} rpm"
     assert m.duration == pytest.approx(SHORT_S) and m.SR == run_metrics(result).SR
+
+
+def test_a_given_steady_window_replaces_the_default_and_leaves_the_step_alone() -> None:
+    """The demo's window: SR/TRF/THD over exactly (start, end); step and load figures as by default."""
+    result = _run(duration=1.0, load_nm=0.1, load_from=0.7, load_to=0.9)
+    default, m = run_metrics(result), run_metrics(result, steady=(0.5, 0.7))
+    assert (m.steady_from, m.steady_to) == (0.5, 0.7) != (default.steady_from, default.steady_to)
+    w = metrics.steady_window(result.t, 0.5, 0.7)
+    wt = metrics.steady_window(result.truth_t, 0.5, 0.7)
+    assert m.SR == metrics.speed_ripple(result.omega_m[w])
+    assert m.TRF == metrics.torque_ripple_factor(result.truth_tau_m[wt])
+    f_e = PAPER_A.p * result.omega_ref[0] / (2.0 * np.pi)
+    assert m.THD == metrics.current_thd(result.truth_t[wt], result.truth_i_abc[wt, 0], f_e)
+    for name in ("overshoot", "overshoot_true", "settling", "load_dip", "load_dip_true", "load_recovery"):
+        assert getattr(m, name) == getattr(default, name), name
