@@ -45,8 +45,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from ._settings import ESO_BANDWIDTH_HZ
 from .params import PAPER_A, PaperAParameters
 from .pdob import carried_current, drive_current_weight
@@ -55,7 +53,9 @@ from .pdob import carried_current, drive_current_weight
 class ExtendedStateObserver:
     """Discrete linear ESO of [x, d]; :meth:`update` with x(k) and the measured i_q(k) every period.
 
-    ``current_weight`` is w of (24') (default: the drive's current loop in ``params``).
+    ``current_weight`` is w of (24') (default: the drive's current loop in ``params``). Φ, Γ and M are
+    kept as the plain floats of their non-trivial entries (A, T_s, B and M = [m₁, m₂]): the update runs
+    every speed period, where numpy's per-call overhead on 2-vectors outweighs the arithmetic.
     """
 
     def __init__(
@@ -70,9 +70,8 @@ class ExtendedStateObserver:
         self.pole = math.exp(-2.0 * math.pi * bandwidth_hz * T_s)
         l1 = A + 1.0 - 2.0 * self.pole
         l2 = (1.0 - self.pole) ** 2 / T_s
-        self.M = np.array([(l1 - T_s * l2) / A, l2])
-        self._Phi = np.array([[A, T_s], [0.0, 1.0]])
-        self._Gamma = np.array([params.B, 0.0])
+        self._m1, self._m2 = (l1 - T_s * l2) / A, l2  # M = Φ⁻¹ L
+        self._A, self._T_s, self._B = A, T_s, params.B
         self.current_weight = (
             drive_current_weight(params) if current_weight is None else float(current_weight)
         )
@@ -80,21 +79,26 @@ class ExtendedStateObserver:
 
     def reset(self) -> None:
         """No estimate: the first :meth:`update` starts at the measured speed with d̂ = 0."""
-        self._corrected: np.ndarray | None = None
+        self._started = False
+        self._x = self._d = 0.0  # ẑ(k|k) = [x̂, d̂]
         self._i_q: float = 0.0
 
     @property
     def d_hat(self) -> float:
         """Current estimate d̂(k|k) of the lumped disturbance (rad/s²)."""
-        return 0.0 if self._corrected is None else float(self._corrected[1])
+        return self._d
 
     def update(self, x: float, i_q: float) -> float:
         """Predict ẑ(k|k−1) with ī(k−1), correct with the measured speed x(k); return d̂(k|k) (rad/s²)."""
-        if self._corrected is None:
-            self._corrected = np.array([x, 0.0])
-        else:
+        if self._started:
             carried = carried_current(i_q, self._i_q, self.current_weight)
-            predicted = self._Phi @ self._corrected + self._Gamma * carried
-            self._corrected = predicted + self.M * (x - predicted[0])
+            # ẑ(k|k−1) = Φ ẑ(k−1|k−1) + Γ ī(k−1); its d entry is d̂ itself (ḋ = 0)
+            x_predicted = self._A * self._x + self._T_s * self._d + self._B * carried
+            innovation = x - x_predicted
+            self._x = x_predicted + self._m1 * innovation
+            self._d = self._d + self._m2 * innovation
+        else:
+            self._started = True
+            self._x, self._d = x, 0.0
         self._i_q = i_q
-        return float(self._corrected[1])
+        return self._d

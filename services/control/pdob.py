@@ -104,21 +104,27 @@ a measured speed that lags (FOAW) or a current that lags its reference.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from operator import mul
+from typing import NamedTuple
 
 import numpy as np
 
 from .params import PAPER_A, PaperAParameters
 
 
+def _regressor_values(theta_e: float, harmonics: tuple[int, ...]) -> list[float]:
+    """φ of :func:`regressor` as plain floats: the per-period path builds no array."""
+    phi = [1.0]
+    for n in harmonics:
+        angle = n * theta_e
+        phi += (math.sin(angle), math.cos(angle))
+    return phi
+
+
 def regressor(theta_e: float, harmonics: tuple[int, ...]) -> np.ndarray:
     """φ = J f = [1, sin n θ_e, cos n θ_e for n in harmonics], the normalised regressor of (8)–(9)."""
-    orders = np.asarray(harmonics, dtype=float) * theta_e
-    phi = np.empty(1 + 2 * len(harmonics))
-    phi[0] = 1.0
-    phi[1::2] = np.sin(orders)
-    phi[2::2] = np.cos(orders)
-    return phi
+    return np.array(_regressor_values(theta_e, harmonics))
 
 
 def compensation_bounds(e_x: float, b: float, kappa1: float, kappa2: float) -> tuple[float, float]:
@@ -154,8 +160,7 @@ def carried_current(i_q_end: float, i_q_start: float, weight: float) -> float:
     return (1.0 - weight) * i_q_end + weight * i_q_start
 
 
-@dataclass(frozen=True)
-class PDOBEstimate:
+class PDOBEstimate(NamedTuple):
     """What the PDOB hands to the MPC at period k.
 
     Attributes
@@ -164,7 +169,8 @@ class PDOBEstimate:
     u_c1, u_c2: bounds (22') on the compensation u_c (A).
     epsilon: ε(k) = T_s φ(k)ᵀρ̂_J(k), the disturbance's one-period effect on the speed (rad/s), (27).
     d_x: the model mismatch (34), T_s φ(k)ᵀρ̂_J(k) − x(k) + A x(k−1) + B ī(k−1) (rad/s); 0 at k = 0.
-    rho_hat: ρ̂ = J ρ̂_J in the paper's units, [−T̂_L, k̂^s, k̂^c, …] (Nm).
+    rho_J: ρ̂_J(k) = ρ̂ / J (rad/s²; the observer's own list, replaced, never changed, at each update);
+    J: the inertia (kg·m²) that scales it to ρ̂.
     """
 
     e_x: float
@@ -172,7 +178,13 @@ class PDOBEstimate:
     u_c2: float
     epsilon: float
     d_x: float
-    rho_hat: np.ndarray
+    rho_J: list[float]
+    J: float
+
+    @property
+    def rho_hat(self) -> np.ndarray:
+        """ρ̂ = J ρ̂_J in the paper's units, [−T̂_L, k̂^s, k̂^c, …] (Nm)."""
+        return self.J * np.array(self.rho_J)
 
 
 class PDOB:
@@ -182,6 +194,10 @@ class PDOB:
     the compensation u_c(k) chosen (by the MPC, or by (19')). The current carried over the period
     that just ended is estimated from the measured i_q by (24'), with ``current_weight`` w
     (default: :func:`drive_current_weight` of ``params``).
+
+    The state (ρ̂_J, φ) is kept in plain floats and the coefficients of the update (a, b, A, B, K_ρ,
+    κ1, κ2, T_s) are read once here: :meth:`observe` runs every speed period, and on 5-entry vectors
+    numpy's per-call overhead outweighs the arithmetic.
     """
 
     def __init__(
@@ -195,44 +211,51 @@ class PDOB:
         self.current_weight = (
             drive_current_weight(params) if current_weight is None else float(current_weight)
         )
+        self._T_s, self._a, self._b, self._A, self._B = params.T_s, params.a, params.b, params.A, params.B
+        self._K_rho, self._J = params.K_rho, params.J
+        self._kappa1, self._kappa2 = params.kappa1, params.kappa2
         self.reset()
 
     def reset(self) -> None:
         """Back to ρ̂ = 0 and no history; the next :meth:`observe` starts x̂ at the measured speed."""
-        self._rho_J = np.zeros(1 + 2 * len(self.harmonics))
-        self._x_hat: float | None = None
+        self._rho_J = [0.0] * (1 + 2 * len(self.harmonics))
+        self._x_hat = 0.0
         # (x, i_q, φ, e_x, u_c) of period k−1, and (x, i_q, φ, e_x) of period k awaiting its u_c
-        self._previous: tuple[float, float, np.ndarray, float, float] | None = None
-        self._pending: tuple[float, float, np.ndarray, float] | None = None
+        self._previous: tuple[float, float, list[float], float, float] | None = None
+        self._pending: tuple[float, float, list[float], float] | None = None
 
     @property
     def rho_hat(self) -> np.ndarray:
         """ρ̂ in the paper's units (Nm): [−T̂_L, k̂_n^s, k̂_n^c, …]."""
-        return self.params.J * self._rho_J
+        return self._J * np.array(self._rho_J)
 
     def observe(self, x: float, theta_e: float, i_q: float) -> PDOBEstimate:
         """Period k: update x̂ and ρ̂_J with x(k), θ_e(k), i_q(k); return e_x(k), (22'), ε(k) and d_x(k)."""
-        p = self.params
         if self._pending is not None:
             raise RuntimeError("PDOB.apply() must follow every observe() before the next observe()")
-        phi = regressor(theta_e, self.harmonics)
+        T_s = self._T_s
+        phi = _regressor_values(theta_e, self.harmonics)
+        rho_J = self._rho_J
         if self._previous is None:
             self._x_hat = x
             d_x_increment = None
         else:
             x_prev, i_q_prev, phi_prev, e_x_prev, u_c_prev = self._previous
             carried = carried_current(i_q, i_q_prev, self.current_weight)
-            self._x_hat = self._x_hat + p.T_s * (
-                p.a * x_prev + p.b * (carried + u_c_prev) + float(phi_prev @ self._rho_J))
-            d_x_increment = x - p.A * x_prev - p.B * carried  # T_s φᵀρ_J on the model (24)
-            innovation = d_x_increment - p.T_s * phi_prev @ self._rho_J
-            self._rho_J = self._rho_J + p.K_rho * phi_prev * innovation + p.T_s * phi_prev * e_x_prev
+            disturbance = sum(map(mul, phi_prev, rho_J))  # φ(k−1)ᵀρ̂_J(k−1)
+            self._x_hat = self._x_hat + T_s * (
+                self._a * x_prev + self._b * (carried + u_c_prev) + disturbance)
+            d_x_increment = x - self._A * x_prev - self._B * carried  # T_s φᵀρ_J on the model (24)
+            innovation = d_x_increment - T_s * disturbance
+            # (14)-(15) discretised: ρ̂_J += φ(k−1)[K_ρ·innovation + T_s e_x(k−1)]
+            gain = self._K_rho * innovation + T_s * e_x_prev
+            rho_J = self._rho_J = [r + f * gain for r, f in zip(rho_J, phi_prev, strict=True)]
         e_x = x - self._x_hat
-        epsilon = p.T_s * float(phi @ self._rho_J)
+        epsilon = T_s * sum(map(mul, phi, rho_J))
         d_x = 0.0 if d_x_increment is None else epsilon - d_x_increment
-        u_c1, u_c2 = compensation_bounds(e_x, p.b, p.kappa1, p.kappa2)
+        u_c1, u_c2 = compensation_bounds(e_x, self._b, self._kappa1, self._kappa2)
         self._pending = (x, i_q, phi, e_x)
-        return PDOBEstimate(e_x=e_x, u_c1=u_c1, u_c2=u_c2, epsilon=epsilon, d_x=d_x, rho_hat=self.rho_hat)
+        return PDOBEstimate(e_x, u_c1, u_c2, epsilon, d_x, rho_J, self._J)
 
     def apply(self, u_c: float) -> None:
         """Period k: record the compensation u_c(k) the MPC chose (x̂(k+1) follows at the next observe)."""

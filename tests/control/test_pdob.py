@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -199,3 +200,57 @@ def test_no_phantom_load_while_the_drive_runs_out_of_voltage():
         shortfall = max(shortfall, u - sample.i_q)
     assert shortfall > 2.0  # the run does reach the voltage limit
     assert worst < 0.03
+
+
+def _reference_pdob(params, harmonics, weight, inputs):
+    """The discretisation of services.control.pdob's docstring written out in numpy vectors.
+
+    inputs: (x(k), θ_e(k), i_q(k), u_c(k)) per period. Returns (e_x, u_c1, u_c2, ε, d_x, ρ̂) per period.
+    """
+    T_s, a, b, A, B, J = params.T_s, params.a, params.b, params.A, params.B, params.J
+    orders = np.array(harmonics, dtype=float)
+    rho_J = np.zeros(1 + 2 * len(harmonics))
+    out, previous = [], None
+    for x, theta_e, i_q, u_c in inputs:
+        pairs = np.column_stack([np.sin(orders * theta_e), np.cos(orders * theta_e)])
+        phi = np.concatenate([[1.0], pairs.ravel()])  # φ of (8)-(9)
+        if previous is None:
+            x_hat, d_x = x, 0.0
+        else:
+            x_1, i_q_1, phi_1, e_x_1, u_c_1 = previous
+            i_bar = (1.0 - weight) * i_q + weight * i_q_1  # (24')
+            x_hat = x_hat + T_s * (a * x_1 + b * (i_bar + u_c_1) + phi_1 @ rho_J)  # (11')
+            increment = x - A * x_1 - B * i_bar
+            rho_J = rho_J + params.K_rho * phi_1 * (increment - T_s * phi_1 @ rho_J) + T_s * phi_1 * e_x_1
+            d_x = T_s * phi @ rho_J - increment  # (34)
+        e_x = x - x_hat
+        bounds = sorted([params.kappa1 * e_x / b, params.kappa2 * e_x / b])  # (22')
+        out.append((e_x, *bounds, T_s * phi @ rho_J, d_x, J * rho_J))  # ε of (27)
+        previous = (x, i_q, phi, e_x, u_c)
+    return out
+
+
+@settings(max_examples=100, deadline=None)
+@given(
+    harmonics=st.lists(st.integers(1, 12), max_size=4, unique=True).map(tuple),
+    weight=st.floats(0.0, 0.5),
+    K_rho=st.floats(1.0, 50.0),
+    kappa1=st.floats(1.0, 10.0),
+    kappa2=st.floats(10.0, 40.0),
+    inputs=st.lists(
+        st.tuples(st.floats(-400, 400), st.floats(-100, 100), st.floats(-7, 7), st.floats(-2, 2)),
+        min_size=1, max_size=40,
+    ),
+)
+def test_observer_equals_the_reference_equations(harmonics, weight, K_rho, kappa1, kappa2, inputs):
+    params = dataclasses.replace(PAPER_A, K_rho=K_rho, kappa1=kappa1, kappa2=kappa2)
+    pdob = PDOB(params, harmonics, weight)
+    for got_input, want in zip(inputs, _reference_pdob(params, harmonics, weight, inputs), strict=True):
+        x, theta_e, i_q, u_c = got_input
+        got = pdob.observe(x, theta_e, i_q)
+        pdob.apply(u_c)
+        scale = 1.0 + abs(x)
+        np.testing.assert_allclose([got.e_x, got.u_c1, got.u_c2, got.epsilon, got.d_x], want[:5],
+                                   rtol=1e-9, atol=1e-12 * scale)
+        np.testing.assert_allclose(got.rho_hat, want[5], rtol=1e-9, atol=1e-15 * scale)
+        np.testing.assert_array_equal(pdob.rho_hat, got.rho_hat)
