@@ -20,8 +20,8 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
-import piqp
 
+from services.explicit.online import PiqpQP
 from services.explicit.problem import MPQP
 
 from ._settings import (
@@ -48,7 +48,7 @@ Law = Callable[[np.ndarray], np.ndarray | None]
 
 
 class OnlineQP:
-    """z*(σ) of an MPQP solved by piqp's dense interface, polished on its active set.
+    """z*(σ) of an MPQP solved by piqp (services.explicit.online.PiqpQP), polished on its active set.
 
     An interior-point solution stays a little inside every constraint, so near a weakly active one
     it can be off by ~1e-6 even at tight tolerances (3e-5 seen along the flat u_c direction). The
@@ -61,27 +61,12 @@ class OnlineQP:
 
     def __init__(self, problem: MPQP) -> None:
         self.problem = problem
-        self._solver = piqp.DenseSolver()
-        settings = self._solver.settings
-        settings.eps_abs = settings.eps_rel = ONLINE_QP_EPS
-        settings.eps_duality_gap_abs = settings.eps_duality_gap_rel = ONLINE_QP_EPS
-        settings.max_iter = ONLINE_QP_MAX_ITER
-        self._ready = False
+        self._qp = PiqpQP(problem, ONLINE_QP_EPS, ONLINE_QP_MAX_ITER, eps_duality_gap=ONLINE_QP_EPS)
 
     def __call__(self, sigma: np.ndarray) -> np.ndarray | None:
         """Solve at σ; the workspace (and the factorisation's structure) is reused between calls."""
-        p = self.problem
-        c = p.f + p.F @ sigma
-        h_u = p.b + p.B @ sigma
-        if self._ready:
-            self._solver.update(c=c, h_u=h_u)
-        else:
-            self._solver.setup(np.asfortranarray(p.H), c, G=np.asfortranarray(p.A), h_u=h_u)
-            self._ready = True
-        if self._solver.solve() != piqp.PIQP_SOLVED:
-            return None
-        z = np.array(self._solver.result.x)
-        return self._polish(z, c, h_u)
+        solved, z, c, h_u = self._qp.solve(sigma)
+        return self._polish(z, c, h_u) if solved else None
 
     def _polish(self, z: np.ndarray, c: np.ndarray, h_u: np.ndarray) -> np.ndarray:
         p = self.problem

@@ -1,4 +1,7 @@
-"""The same QP solved online at one θ, with piqp: the exploration's fallback and the validation oracle."""
+"""The same QP solved online at one θ, with piqp: the exploration's fallback and the validation oracle.
+
+:class:`PiqpQP` is empc's only wrapper of piqp; the MPC's online QP (services.control.mpc) is built on it.
+"""
 
 from __future__ import annotations
 
@@ -11,46 +14,77 @@ from .problem import MPQP
 
 #: piqp tolerances for point solves; tight, because the active set is read off the solution.
 PIQP_EPS = 1e-11
+#: piqp's iteration limit for point solves.
+PIQP_MAX_ITER = 500
 #: Largest |wᵀA| of a kept Farkas certificate, relative to Σ w_i max_j |A_ij|.
 _CERTIFICATE_TOL = 1e-12
 
 
-class PointSolver:
-    """Solves  min ½ zᵀHz + (f+Fθ)ᵀz  s.t.  A z ≤ b + Bθ  at one θ with a reused piqp workspace."""
+class PiqpQP:
+    """The QP of an MPQP at one θ,  min ½ zᵀHz + (f+Fθ)ᵀz  s.t.  A z ≤ b + Bθ,  by piqp's dense interface.
 
-    def __init__(self, problem: MPQP) -> None:
+    empc's one wrapper of piqp: the exploration's :class:`PointSolver` and the MPC's online QP
+    (services.control.mpc.OnlineQP) differ only in their tolerances and in what they do with the
+    result. The workspace is set up at the first call and then only updated with c = f + Fθ and
+    h_u = b + Bθ, which keeps the structure of its factorisation.
+
+    eps: piqp's absolute and relative residual tolerances; max_iter: its iteration limit;
+    eps_duality_gap: its absolute and relative duality-gap tolerances (None: piqp's defaults).
+    """
+
+    def __init__(
+        self, problem: MPQP, eps: float, max_iter: int, eps_duality_gap: float | None = None
+    ) -> None:
         self.problem = problem
-        self._solver: piqp.DenseSolver | None = None
-        self.feasible = FeasibilityTest(problem)
+        self._solver = piqp.DenseSolver()
+        settings = self._solver.settings
+        settings.eps_abs = settings.eps_rel = eps
+        if eps_duality_gap is not None:
+            settings.eps_duality_gap_abs = settings.eps_duality_gap_rel = eps_duality_gap
+        settings.max_iter = max_iter
+        self._ready = False
 
-    def __call__(self, theta: np.ndarray) -> np.ndarray | None:
-        """The optimiser z*(θ), or None when the QP is infeasible at θ."""
+    def solve(self, theta: np.ndarray) -> tuple[bool, np.ndarray, np.ndarray, np.ndarray]:
+        """(solved, z, c, h_u) at θ: whether piqp reports the QP solved, its z (its last iterate when
+        not), and the QP's c = f + Fθ and h_u = b + Bθ."""
         p = self.problem
         c = p.f + p.F @ theta
         h_u = p.b + p.B @ theta
-        if self._solver is None:
-            self._solver = piqp.DenseSolver()
-            s = self._solver.settings
-            s.eps_abs = PIQP_EPS
-            s.eps_rel = PIQP_EPS
-            s.max_iter = 500
+        if self._ready:
+            if p.m:
+                self._solver.update(c=c, h_u=h_u)
+            else:
+                self._solver.update(c=c)
+        else:
             if p.m:
                 self._solver.setup(np.asfortranarray(p.H), c, G=np.asfortranarray(p.A), h_u=h_u)
             else:
                 self._solver.setup(np.asfortranarray(p.H), c)
-        elif p.m:
-            self._solver.update(c=c, h_u=h_u)
-        else:
-            self._solver.update(c=c)
-        status = self._solver.solve()
-        if status == piqp.PIQP_SOLVED:
-            return np.array(self._solver.result.x)
+            self._ready = True
+        solved = self._solver.solve() == piqp.PIQP_SOLVED
+        return solved, np.array(self._solver.result.x), c, h_u
+
+
+class PointSolver:
+    """z*(θ) at one θ, piqp's own solution (:class:`PiqpQP` at PIQP_EPS), with an LP's verdict where
+    piqp reports none; the exploration reads the active set off it and checks every region it builds."""
+
+    def __init__(self, problem: MPQP) -> None:
+        self.problem = problem
+        self._qp = PiqpQP(problem, PIQP_EPS, PIQP_MAX_ITER)
+        self.feasible = FeasibilityTest(problem)
+
+    def __call__(self, theta: np.ndarray) -> np.ndarray | None:
+        """The optimiser z*(θ), or None when the QP is infeasible at θ."""
+        solved, z, _, _ = self._qp.solve(theta)
+        if solved:
+            return z
         # piqp's infeasibility verdicts and its iteration limit both happen near the boundary of the
         # feasible set, and on badly scaled rows (MPQP1 has right-hand sides of 1e7) a false
         # "infeasible" would cut the feasible set short. An LP decides; an unsolved z from a feasible QP
         # is still returned, since the exploration checks every region it builds from it.
         if self.feasible(theta):
-            return np.array(self._solver.result.x)
+            return z
         return None
 
 
