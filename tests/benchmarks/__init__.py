@@ -252,6 +252,11 @@ class TimedWorker:
 
 #: Points closer than this (LP margin) to the feasible set's boundary are not judged on feasibility.
 BOUNDARY_MARGIN = 1e-7
+#: Relative difference from piqp above which a value is examined by its KKT residuals (issue 2: 1e-6).
+EXAMINED_ERROR = 1e-6
+#: KKT residual (``tests.explicit.oracle.kkt_residual``) of an optimiser taken as exact: for a strictly
+#: convex QP the KKT point is the unique minimiser, so a value this close to it is right whatever piqp says.
+KKT_EXACT = 1e-9
 
 
 def check_against_piqp(problem: Any, points: np.ndarray, values: np.ndarray,
@@ -260,13 +265,16 @@ def check_against_piqp(problem: Any, points: np.ndarray, values: np.ndarray,
 
     Returns the max relative error where both are feasible (over ``outputs`` of z, default all),
     the count of feasibility disagreements more than ``BOUNDARY_MARGIN`` from the boundary, how
-    many points were compared, and at how many the oracle itself failed.
+    many points were compared, and at how many the oracle itself failed. Where the error exceeds
+    ``EXAMINED_ERROR`` and all of z is compared, both optimisers' KKT residuals decide: ``piqp_off``
+    counts the points where ours is KKT-exact and piqp's is not, and ``max_err_unexplained`` is the
+    max error over the other points (the error that is ours).
     """
-    from tests.explicit.oracle import PiqpOracle, feasibility_margin, relative_error, solve_qp
+    from tests.explicit.oracle import PiqpOracle, feasibility_margin, kkt_residual, relative_error, solve_qp
 
     oracle = PiqpOracle()
     selected = slice(None) if outputs is None else list(outputs)
-    worst, mismatch, compared, failures = 0.0, 0, 0, 0
+    worst, unexplained, piqp_off, mismatch, compared, failures = 0.0, 0.0, 0, 0, 0, 0
     for theta, value in zip(points, values, strict=True):
         try:
             reference = solve_qp(problem, theta, oracle)
@@ -275,12 +283,20 @@ def check_against_piqp(problem: Any, points: np.ndarray, values: np.ndarray,
             continue
         feasible = not np.any(np.isnan(value))
         if reference is not None and feasible:
-            worst = max(worst, relative_error(value, reference[selected]))
+            error = relative_error(value, reference[selected])
+            worst = max(worst, error)
+            if (error > EXAMINED_ERROR and outputs is None
+                    and kkt_residual(problem, theta, value) <= KKT_EXACT
+                    and kkt_residual(problem, theta, reference) > KKT_EXACT):
+                piqp_off += 1
+            else:
+                unexplained = max(unexplained, error)
             compared += 1
         elif (reference is not None) != feasible:
             if abs(feasibility_margin(problem, theta)) > BOUNDARY_MARGIN:
                 mismatch += 1
-    return {"max_err": worst, "mismatch": mismatch, "compared": compared, "oracle_failures": failures}
+    return {"max_err": worst, "max_err_unexplained": unexplained, "piqp_off": piqp_off, "mismatch": mismatch,
+            "compared": compared, "oracle_failures": failures}
 
 
 # -- tables --------------------------------------------------------------------------------------

@@ -10,7 +10,9 @@ alone. Each finished solution is then evaluated at the same random θ in the box
 piqp at tight tolerances (``tests.explicit.oracle``): the max relative error over the points where
 both are feasible, and the number of points where they disagree about feasibility (points within
 1e-7 of the feasible set's boundary, by an LP margin, are not counted). Our law is also checked at
-up to 100 of its region centres.
+up to 100 of its region centres. Where a value differs from piqp's by more than 1e-6, the KKT residuals
+of both decide who is off: ``piqp_off`` counts the points where ours is KKT-exact and piqp's is not,
+``own_err`` is the max error over the rest (``pp_`` alike for ppopt).
 
 Writes ``out/bench/mpqp1.{csv,md,json}`` (``mpqp1_<only>`` with --only) and prints the table,
 the totals, the ratio of total times over the problems both finished, and region-count agreement.
@@ -48,9 +50,9 @@ QUICK_POINTS = 30
 #: Hard limit on building the search tree of one law (s), on top of the solve's limit.
 TREE_LIMIT = 30.0
 COLUMNS = ("problem", "nz", "m", "ntheta", "regions", "laws", "seconds", "depth", "tree_seconds",
-           "tree_wrong", "max_err", "mismatch",
-           "pp_regions", "pp_seconds", "pp_max_err", "pp_mismatch", "same_regions", "oracle_failures",
-           "notes")
+           "tree_wrong", "max_err", "piqp_off", "own_err", "mismatch",
+           "pp_regions", "pp_seconds", "pp_max_err", "pp_piqp_off", "pp_own_err", "pp_mismatch",
+           "same_regions", "oracle_failures", "notes")
 
 
 def _warmup(name: str, problem: dict, limit: float) -> tuple[str, dict, float]:
@@ -82,7 +84,8 @@ def run(problems: list, limit: float, n_points: int, which: tuple[str, ...], see
                 else:
                     row.update(pp_regions=res["regions"], pp_seconds=res["seconds"])
                     chk = check_against_piqp(p, points, res["values"])
-                    row.update(pp_max_err=chk["max_err"], pp_mismatch=chk["mismatch"])
+                    row.update(pp_max_err=chk["max_err"], pp_piqp_off=chk["piqp_off"],
+                               pp_own_err=chk["max_err_unexplained"], pp_mismatch=chk["mismatch"])
                     row["oracle_failures"] = row.get("oracle_failures", 0) + chk["oracle_failures"]
             if "ours" in workers:
                 res = workers["ours"].run("ours", 1.5 * limit + 30.0, problem=data, points=points,
@@ -94,6 +97,8 @@ def run(problems: list, limit: float, n_points: int, which: tuple[str, ...], see
                     chk = check_against_piqp(p, points, res["values"])
                     cchk = check_against_piqp(p, res["centre_points"], res["centre_values"])
                     row.update(max_err=max(chk["max_err"], cchk["max_err"]),
+                               piqp_off=chk["piqp_off"] + cchk["piqp_off"],
+                               own_err=max(chk["max_err_unexplained"], cchk["max_err_unexplained"]),
                                mismatch=chk["mismatch"] + cchk["mismatch"])
                     row["oracle_failures"] = (row.get("oracle_failures", 0) + chk["oracle_failures"]
                                               + cchk["oracle_failures"])
@@ -136,6 +141,8 @@ def summarise(rows: list[dict], limit: float, which: tuple[str, ...],
             ours_within_10s=sum(r["seconds"] <= 10.0 for r in done),
             ours_within_100s=sum(r["seconds"] <= 100.0 for r in done),
             ours_max_err=max([r["max_err"] for r in done], default=None),
+            ours_max_err_not_piqp=max([r["own_err"] for r in done], default=None),
+            ours_points_piqp_off=sum(r["piqp_off"] for r in done),
             ours_mismatch=sum(r["mismatch"] for r in done),
             ours_tree_total_s=sum(r.get("tree_seconds", 0.0) for r in done),
             ours_tree_failed=[f"{r['problem']}: {r['tree_error']}" for r in rows if "tree_error" in r],
@@ -147,6 +154,7 @@ def summarise(rows: list[dict], limit: float, which: tuple[str, ...],
         summary.update(
             ppopt_finished=len(done), ppopt_total_s=sum(r["pp_seconds"] for r in done),
             ppopt_max_err=max([r["pp_max_err"] for r in done], default=None),
+            ppopt_max_err_not_piqp=max([r["pp_own_err"] for r in done], default=None),
             ppopt_mismatch=sum(r["pp_mismatch"] for r in done),
             ppopt_failed=[f"{r['problem']}: {r['pp_error']}" for r in rows if "pp_error" in r],
         )
