@@ -45,6 +45,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from ._settings import ESO_BANDWIDTH_HZ
 from .params import PAPER_A, PaperAParameters
 from .pdob import carried_current, drive_current_weight
@@ -53,9 +55,13 @@ from .pdob import carried_current, drive_current_weight
 class ExtendedStateObserver:
     """Discrete linear ESO of [x, d]; :meth:`update` with x(k) and the measured i_q(k) every period.
 
-    ``current_weight`` is w of (24') (default: the drive's current loop in ``params``). Φ, Γ and M are
-    kept as the plain floats of their non-trivial entries (A, T_s, B and M = [m₁, m₂]): the update runs
-    every speed period, where numpy's per-call overhead on 2-vectors outweighs the arithmetic.
+    ``current_weight`` is w of (24') (default: the drive's current loop in ``params``).
+
+    The update runs every speed period, where numpy's per-call overhead on 2-vectors outweighs the
+    arithmetic: ẑ is kept as two floats [x̂, d̂], Γ and M as the floats of their entries, and only Φ ẑ
+    is numpy's product, since its BLAS sums with a fused multiply-add that Python floats cannot
+    reproduce (the results stay bit for bit those of the matrix form; see :class:`.pdob.PDOB` for
+    why that matters in closed loop). The d entry of the prediction is d̂ itself (ḋ = 0).
     """
 
     def __init__(
@@ -71,7 +77,8 @@ class ExtendedStateObserver:
         l1 = A + 1.0 - 2.0 * self.pole
         l2 = (1.0 - self.pole) ** 2 / T_s
         self._m1, self._m2 = (l1 - T_s * l2) / A, l2  # M = Φ⁻¹ L
-        self._A, self._T_s, self._B = A, T_s, params.B
+        self._Phi = np.array([[A, T_s], [0.0, 1.0]])
+        self._B = params.B  # Γ = [B, 0]
         self.current_weight = (
             drive_current_weight(params) if current_weight is None else float(current_weight)
         )
@@ -92,8 +99,8 @@ class ExtendedStateObserver:
         """Predict ẑ(k|k−1) with ī(k−1), correct with the measured speed x(k); return d̂(k|k) (rad/s²)."""
         if self._started:
             carried = carried_current(i_q, self._i_q, self.current_weight)
-            # ẑ(k|k−1) = Φ ẑ(k−1|k−1) + Γ ī(k−1); its d entry is d̂ itself (ḋ = 0)
-            x_predicted = self._A * self._x + self._T_s * self._d + self._B * carried
+            # first entry of ẑ(k|k−1) = Φ ẑ(k−1|k−1) + Γ ī(k−1)
+            x_predicted = float(self._Phi.dot((self._x, self._d))[0]) + self._B * carried
             innovation = x - x_predicted
             self._x = x_predicted + self._m1 * innovation
             self._d = self._d + self._m2 * innovation

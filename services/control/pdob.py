@@ -105,7 +105,6 @@ a measured speed that lags (FOAW) or a current that lags its reference.
 from __future__ import annotations
 
 import math
-from operator import mul
 from typing import NamedTuple
 
 import numpy as np
@@ -113,18 +112,16 @@ import numpy as np
 from .params import PAPER_A, PaperAParameters
 
 
-def _regressor_values(theta_e: float, harmonics: tuple[int, ...]) -> list[float]:
-    """φ of :func:`regressor` as plain floats: the per-period path builds no array."""
+def regressor(theta_e: float, harmonics: tuple[int, ...]) -> np.ndarray:
+    """φ = J f = [1, sin n θ_e, cos n θ_e for n in harmonics], the normalised regressor of (8)–(9).
+
+    From scalar sines: on a handful of entries numpy's ufunc calls cost more than the sines.
+    """
     phi = [1.0]
     for n in harmonics:
         angle = n * theta_e
         phi += (math.sin(angle), math.cos(angle))
-    return phi
-
-
-def regressor(theta_e: float, harmonics: tuple[int, ...]) -> np.ndarray:
-    """φ = J f = [1, sin n θ_e, cos n θ_e for n in harmonics], the normalised regressor of (8)–(9)."""
-    return np.array(_regressor_values(theta_e, harmonics))
+    return np.array(phi)
 
 
 def compensation_bounds(e_x: float, b: float, kappa1: float, kappa2: float) -> tuple[float, float]:
@@ -169,7 +166,7 @@ class PDOBEstimate(NamedTuple):
     u_c1, u_c2: bounds (22') on the compensation u_c (A).
     epsilon: ε(k) = T_s φ(k)ᵀρ̂_J(k), the disturbance's one-period effect on the speed (rad/s), (27).
     d_x: the model mismatch (34), T_s φ(k)ᵀρ̂_J(k) − x(k) + A x(k−1) + B ī(k−1) (rad/s); 0 at k = 0.
-    rho_J: ρ̂_J(k) = ρ̂ / J (rad/s²; the observer's own list, replaced, never changed, at each update);
+    rho_J: ρ̂_J(k) = ρ̂ / J (rad/s²; the observer's own array, replaced, never changed, at each update);
     J: the inertia (kg·m²) that scales it to ρ̂.
     """
 
@@ -178,13 +175,13 @@ class PDOBEstimate(NamedTuple):
     u_c2: float
     epsilon: float
     d_x: float
-    rho_J: list[float]
+    rho_J: np.ndarray
     J: float
 
     @property
     def rho_hat(self) -> np.ndarray:
         """ρ̂ = J ρ̂_J in the paper's units, [−T̂_L, k̂^s, k̂^c, …] (Nm)."""
-        return self.J * np.array(self.rho_J)
+        return self.J * self.rho_J
 
 
 class PDOB:
@@ -195,9 +192,13 @@ class PDOB:
     that just ended is estimated from the measured i_q by (24'), with ``current_weight`` w
     (default: :func:`drive_current_weight` of ``params``).
 
-    The state (ρ̂_J, φ) is kept in plain floats and the coefficients of the update (a, b, A, B, K_ρ,
-    κ1, κ2, T_s) are read once here: :meth:`observe` runs every speed period, and on 5-entry vectors
-    numpy's per-call overhead outweighs the arithmetic.
+    :meth:`observe` runs every speed period, where numpy's per-call overhead on 5-entry vectors
+    outweighs the arithmetic: the coefficients (a, b, A, B, K_ρ, κ1, κ2, T_s) are read once here, the
+    scalars stay Python floats and the estimate is a NamedTuple. The products φᵀρ̂_J stay numpy's, and
+    so does the update of ρ̂_J, in the order of the equations: numpy's BLAS sums with fused
+    multiply-adds, which Python floats cannot reproduce, and the closed loop carries a difference in the
+    last bit into a different chatter within seconds (the demo's live SR went from 0.755 to 0.989 rpm
+    with sums in Python floats). So the results are bit for bit those of the plain vector form.
     """
 
     def __init__(
@@ -218,23 +219,23 @@ class PDOB:
 
     def reset(self) -> None:
         """Back to ρ̂ = 0 and no history; the next :meth:`observe` starts x̂ at the measured speed."""
-        self._rho_J = [0.0] * (1 + 2 * len(self.harmonics))
+        self._rho_J = np.zeros(1 + 2 * len(self.harmonics))
         self._x_hat = 0.0
         # (x, i_q, φ, e_x, u_c) of period k−1, and (x, i_q, φ, e_x) of period k awaiting its u_c
-        self._previous: tuple[float, float, list[float], float, float] | None = None
-        self._pending: tuple[float, float, list[float], float] | None = None
+        self._previous: tuple[float, float, np.ndarray, float, float] | None = None
+        self._pending: tuple[float, float, np.ndarray, float] | None = None
 
     @property
     def rho_hat(self) -> np.ndarray:
         """ρ̂ in the paper's units (Nm): [−T̂_L, k̂_n^s, k̂_n^c, …]."""
-        return self._J * np.array(self._rho_J)
+        return self._J * self._rho_J
 
     def observe(self, x: float, theta_e: float, i_q: float) -> PDOBEstimate:
         """Period k: update x̂ and ρ̂_J with x(k), θ_e(k), i_q(k); return e_x(k), (22'), ε(k) and d_x(k)."""
         if self._pending is not None:
             raise RuntimeError("PDOB.apply() must follow every observe() before the next observe()")
         T_s = self._T_s
-        phi = _regressor_values(theta_e, self.harmonics)
+        phi = regressor(theta_e, self.harmonics)
         rho_J = self._rho_J
         if self._previous is None:
             self._x_hat = x
@@ -242,16 +243,14 @@ class PDOB:
         else:
             x_prev, i_q_prev, phi_prev, e_x_prev, u_c_prev = self._previous
             carried = carried_current(i_q, i_q_prev, self.current_weight)
-            disturbance = sum(map(mul, phi_prev, rho_J))  # φ(k−1)ᵀρ̂_J(k−1)
             self._x_hat = self._x_hat + T_s * (
-                self._a * x_prev + self._b * (carried + u_c_prev) + disturbance)
+                self._a * x_prev + self._b * (carried + u_c_prev) + float(phi_prev.dot(rho_J)))
             d_x_increment = x - self._A * x_prev - self._B * carried  # T_s φᵀρ_J on the model (24)
-            innovation = d_x_increment - T_s * disturbance
-            # (14)-(15) discretised: ρ̂_J += φ(k−1)[K_ρ·innovation + T_s e_x(k−1)]
-            gain = self._K_rho * innovation + T_s * e_x_prev
-            rho_J = self._rho_J = [r + f * gain for r, f in zip(rho_J, phi_prev, strict=True)]
+            T_s_phi = T_s * phi_prev
+            innovation = d_x_increment - float(T_s_phi.dot(rho_J))
+            rho_J = self._rho_J = rho_J + self._K_rho * phi_prev * innovation + T_s_phi * e_x_prev
         e_x = x - self._x_hat
-        epsilon = T_s * sum(map(mul, phi, rho_J))
+        epsilon = T_s * float(phi.dot(rho_J))
         d_x = 0.0 if d_x_increment is None else epsilon - d_x_increment
         u_c1, u_c2 = compensation_bounds(e_x, self._b, self._kappa1, self._kappa2)
         self._pending = (x, i_q, phi, e_x)
