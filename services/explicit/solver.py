@@ -124,6 +124,9 @@ class _Explorer:
         # with the opposite normal, among its own, which finds it without testing every region.
         self._regions_of_plane: dict[bytes, list[int]] = {}
         self._opposite_planes: dict[int, list[bytes]] = {}
+        self._rows_of_plane: dict[int, dict[bytes, list[int]]] = {}
+        # Facets (region, row) whose crossing would only lead back into a region already known.
+        self._crossed: set[tuple[int, int]] = set()
         self._support_verdicts: dict[tuple[bytes, float], bool] = {}
 
     # -- limits and progress -------------------------------------------------------------------
@@ -147,7 +150,7 @@ class _Explorer:
         return int(inside[0]) if inside.size else None
 
     def _in_parameter_set(self, s: np.ndarray) -> bool:
-        return bool(np.all(self.P @ s <= self.p + MEMBERSHIP_TOL))
+        return float((self.P @ s - self.p).max()) <= MEMBERSHIP_TOL
 
     # -- regions ------------------------------------------------------------------------------
     def _build(self, active: tuple[int, ...], interior: np.ndarray | None = None,
@@ -199,8 +202,11 @@ class _Explorer:
         self.region_of_active[active] = number
         self.regions_of_law.setdefault(key, []).append(number)
         self._facet_points[number] = facet_points
-        for key in _plane_keys(region.A, region.b):
+        rows_of_plane: dict[bytes, list[int]] = {}
+        for j, key in enumerate(_plane_keys(region.A, region.b)):
             self._regions_of_plane.setdefault(key, []).append(number)
+            rows_of_plane.setdefault(key, []).append(j)
+        self._rows_of_plane[number] = rows_of_plane
         self._opposite_planes[number] = _plane_keys(-region.A, -region.b)
         for j in range(rows.size):
             self.queue.append((number, j))
@@ -229,9 +235,8 @@ class _Explorer:
         for candidate in self._regions_of_plane.get(plane, ()):
             if self._contains(candidate, s):
                 return candidate
-        known = self._locate(s)
-        if known is not None:
-            return known
+        # The point solve and the look-up of its active set cost the same at any number of regions,
+        # while testing every region found so far grows with them (MPQP1 problems reach 10⁴–10⁵).
         for attempt in range(_PERTURB_TRIES):
             point = s if attempt == 0 else s + self.rng.uniform(-1, 1, s.size) * RADIUS_TOL * 10
             z = self.point_solver(point)
@@ -243,14 +248,16 @@ class _Explorer:
                 built = self.region_of_active.get(active)
             if built is not None and self._contains(built, s, tol=1e3 * RADIUS_TOL):
                 return built
-            known = self._locate(s, tol=1e3 * RADIUS_TOL)
+            known = self._locate(s) if attempt == 0 else None
+            known = known if known is not None else self._locate(s, tol=1e3 * RADIUS_TOL)
             if known is not None:
                 return known
         return None
 
     def _contains(self, number: int, s: np.ndarray, tol: float = MEMBERSHIP_TOL) -> bool:
         r = self.regions[number]
-        return bool(np.all(r.A @ s <= r.b + tol))
+        # One reduction instead of a comparison and np.all: this runs ~30 times per region.
+        return float((r.A @ s - r.b).max()) <= tol
 
     # -- exploration --------------------------------------------------------------------------
     def _cross(self, number: int, row: int) -> None:
@@ -285,10 +292,20 @@ class _Explorer:
             if neighbour is None:
                 return
             if self._contains(neighbour, point, tol=_TOUCH_TOL):
+                self._skip_way_back(neighbour, opposite, number)
                 return
         # The neighbour found at the smallest step still does not reach the facet: a sliver thinner
         # than that step lies between. It is found only if another facet or the coverage pass leads
         # into it; such slivers are why a region count can differ from another solver's.
+
+    def _skip_way_back(self, neighbour: int, plane: bytes, number: int) -> None:
+        """Mark the neighbour's facets on ``plane`` whose points region ``number`` contains: crossing them
+        would step into ``number`` and find nothing new. A facet of the neighbour that reaches beyond
+        ``number`` (a partition need not be face-to-face) keeps its crossing."""
+        points = self._facet_points[neighbour]
+        for row in self._rows_of_plane[neighbour].get(plane, ()):
+            if self._contains(number, points[row], tol=_TOUCH_TOL):
+                self._crossed.add((neighbour, row))
 
     def _seed(self, s: np.ndarray) -> bool:
         """Start (or restart) the exploration from a point; False when s is infeasible."""
@@ -314,7 +331,8 @@ class _Explorer:
     def _drain(self) -> None:
         while self.queue:
             number, row = self.queue.popleft()
-            self._cross(number, row)
+            if (number, row) not in self._crossed:
+                self._cross(number, row)
             self._check_limits()
 
     def _cover(self) -> None:
