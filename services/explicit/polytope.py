@@ -46,19 +46,15 @@ def normalise(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, boo
 def unique_rows(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Indices of the rows of a normalised system that remain once exact duplicates are dropped.
 
-    Of parallel rows with the same normal the tightest is kept.
+    Of parallel rows with the same normal (equal to 12 decimals) the tightest is kept.
     """
     order = np.argsort(b, kind="stable")
-    rounded = np.round(A[order], 12) + 0.0  # + 0.0 folds −0.0 into 0.0, so equal rows compare alike
-    # Equal rounded normals have equal projections on any vector; rows with equal projections are then
-    # compared in full, so a chance coincidence of projections of different normals merges nothing.
-    weights = 1.0 / np.sqrt(np.arange(A.shape[1]) + np.pi)
-    _, first, group = np.unique(rounded @ weights, return_index=True, return_inverse=True)
-    keep = np.zeros(order.size, dtype=bool)
-    keep[first] = True
-    for position in np.flatnonzero(~keep & np.any(rounded != rounded[first[group]], axis=1)):
-        keep[position] = not np.any(keep & np.all(rounded == rounded[position], axis=1))
-    return np.sort(order[keep])
+    rounded = np.ascontiguousarray(np.round(A[order], 12) + 0.0)  # + 0.0 folds −0.0 into 0.0
+    # Each row's bytes as one opaque item: np.unique then compares whole rows, and its index of first
+    # occurrence in b-sorted order is the tightest row of each normal.
+    items = rounded.view(np.dtype((np.void, rounded.dtype.itemsize * rounded.shape[1]))).ravel()
+    _, first = np.unique(items, return_index=True)
+    return np.sort(order[first])
 
 
 def _free(n: int) -> np.ndarray:

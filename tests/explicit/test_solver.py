@@ -6,6 +6,8 @@ import json
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from services.explicit import (
     MPQP,
@@ -211,3 +213,21 @@ def test_feasibility_certificates_agree_with_the_lp() -> None:
     np.testing.assert_array_equal(verdicts, [is_feasible(problem, theta) for theta in thetas])
     assert 0 < verdicts.sum() < thetas.shape[0]
     assert test._certificates.shape[0] < 10  # most infeasible verdicts came from a certificate
+
+
+@given(st.integers(1, 12), st.integers(1, 4), st.integers(1, 6), st.integers(0, 2**32 - 1))
+@settings(max_examples=60, deadline=None)
+def test_unique_rows_keeps_the_tightest_of_each_normal(distinct: int, copies: int, ntheta: int,
+                                                       seed: int) -> None:
+    """Against a pairwise oracle: a row stays unless another row has the same normal and a smaller b
+    (or the same b and a smaller index)."""
+    from services.explicit import polytope
+
+    rng = np.random.default_rng(seed)
+    normals = rng.normal(size=(distinct, ntheta))
+    normals /= np.linalg.norm(normals, axis=1)[:, None]
+    A = normals[rng.integers(0, distinct, distinct * copies)]
+    b = rng.integers(-3, 3, A.shape[0]).astype(float)
+    expected = [i for i in range(b.size)
+                if not any(np.array_equal(A[j], A[i]) and (b[j], j) < (b[i], i) for j in range(b.size))]
+    np.testing.assert_array_equal(polytope.unique_rows(A, b), expected)
