@@ -2,6 +2,7 @@
 
     .venv/bin/python -m tests.benchmarks.bench_mpqp1 [--limit 100] [--points 200] [--problems 1,2,3]
                                                      [--only ours|ppopt] [--ppopt-algorithm NAME] [--quick]
+                                                     [--tree-limit 30]
 
 For every problem, each solver runs in its own worker process (``tests.benchmarks.TimedWorker``)
 with the same per-problem time limit: ours through ``SolverSettings.time_limit``, ppopt (which has
@@ -64,8 +65,10 @@ def _warmup(name: str, problem: dict, limit: float) -> tuple[str, dict, float]:
 
 
 def run(problems: list, limit: float, n_points: int, which: tuple[str, ...], seed: int = 0,
-        partial: pathlib.Path | None = None, algorithm: str = PPOPT_ALGORITHM) -> list[dict]:
-    """Both solvers on each problem; the rows so far are rewritten to ``partial`` after each one."""
+        partial: pathlib.Path | None = None, algorithm: str = PPOPT_ALGORITHM,
+        tree_limit: float = TREE_LIMIT) -> list[dict]:
+    """Both solvers on each problem; the rows so far are rewritten to ``partial`` after each one.
+    ``tree_limit`` 0 skips the search trees."""
     rng = np.random.default_rng(seed)
     rows = []
     smallest = problem_to_dict(min(problems, key=lambda p: p.problem.nz * p.problem.m).problem)
@@ -102,7 +105,8 @@ def run(problems: list, limit: float, n_points: int, which: tuple[str, ...], see
                                mismatch=chk["mismatch"] + cchk["mismatch"])
                     row["oracle_failures"] = (row.get("oracle_failures", 0) + chk["oracle_failures"]
                                               + cchk["oracle_failures"])
-                    tree = workers["ours"].run("ours_tree", TREE_LIMIT, points=points)
+                    tree = (workers["ours"].run("ours_tree", tree_limit, points=points) if tree_limit > 0
+                            else {"error": "skipped"})
                     if "error" in tree:
                         row["tree_error"] = tree["error"]
                     else:
@@ -177,7 +181,7 @@ def summarise(rows: list[dict], limit: float, which: tuple[str, ...],
 
 def main(quick: bool = False, *, problems: list[int] | None = None, limit: float | None = None,
          n_points: int | None = None, only: str | None = None, out_dir: pathlib.Path | None = None,
-         algorithm: str = PPOPT_ALGORITHM) -> dict:
+         algorithm: str = PPOPT_ALGORITHM, tree_limit: float = TREE_LIMIT) -> dict:
     """Run the benchmark; ``quick``: 3 small problems, 30 s limit, 30 points, output in out/bench/quick."""
     which = ("ppopt", "ours") if only is None else (only,)
     if "ppopt" in which and not ppopt_available():
@@ -195,7 +199,7 @@ def main(quick: bool = False, *, problems: list[int] | None = None, limit: float
     if algorithm != PPOPT_ALGORITHM and "ppopt" in which:
         name += f"_{algorithm}"
     rows = run(selected, limit, n_points, which, partial=out_dir / f"{name}.partial.json",
-               algorithm=algorithm)
+               algorithm=algorithm, tree_limit=tree_limit)
     summary = summarise(rows, limit, which, algorithm)
     summary["wall_s"] = time.perf_counter() - start
     notes = [f"{k}: {v}" for k, v in summary.items()]
@@ -214,6 +218,8 @@ def _cli() -> None:
     parser.add_argument("--only", choices=("ours", "ppopt"), default=None)
     parser.add_argument("--ppopt-algorithm", default=PPOPT_ALGORITHM,
                         help="a name of ppopt's mpqp_algorithm enum, e.g. geometric, combinatorial_graph")
+    parser.add_argument("--tree-limit", type=float, default=TREE_LIMIT,
+                        help="seconds to build each search tree; 0 skips the trees")
     args = parser.parse_args()
     problems = None
     if args.problems:
@@ -222,7 +228,7 @@ def _cli() -> None:
             lo, _, hi = part.partition("-")
             problems += list(range(int(lo), int(hi or lo) + 1))
     main(args.quick, problems=problems, limit=args.limit, n_points=args.points, only=args.only,
-         algorithm=args.ppopt_algorithm)
+         algorithm=args.ppopt_algorithm, tree_limit=args.tree_limit)
 
 
 if __name__ == "__main__":
