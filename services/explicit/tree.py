@@ -18,6 +18,7 @@ import itertools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 from scipy.spatial import HalfspaceIntersection, QhullError
 
@@ -33,8 +34,6 @@ from ._settings import (
 )
 from .polytope import chebyshev, normalise
 
-#: Entries of the (vertices × candidate hyperplanes) matrix scored at once; bounds the builder's memory.
-_SCORE_CHUNK = 4_000_000
 #: Points descended together by locate_batch: blocks of this size stay in cache; on EMPSC N_p = 8
 #: 32768 gave 3.1 Mpoints/s against 2.9 for 8192 and 3.0 for 131072 (one core).
 _BATCH_CHUNK = 32_768
@@ -45,6 +44,9 @@ _MAX_NESTED_DEPTH = 90
 #: On EMPSC N_p = 8 (247 laws) 200 found the same tree as scoring all (depth 18, 5588 nodes), 48 a
 #: deeper one (19, 5846) in 25 % less build time.
 _SCORED_CANDIDATES = 200
+#: Bits of _Piece.sides: the piece reaches the left side of a plane (slack ≤ 0), the right (slack > 0).
+_LEFT = 1
+_RIGHT = 2
 #: Fixed irrational weights that project a rounded point to one number (see _unique_points).
 _HASH = np.sqrt(np.array([2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37, 41, 43, 47, 53, 59, 61, 67, 71], float))
 
@@ -277,7 +279,9 @@ class _Piece:
 
     ``vertices`` holds every vertex of the piece, and possibly more of its boundary points (see
     :func:`_edges`); ``tight[i, j]`` says that row j of (A, b) holds with equality at vertices[i].
-    ``enumerated`` is the number of vertices when they were last enumerated by Qhull.
+    ``enumerated`` is the number of vertices when they were last enumerated by Qhull. ``sides[h]``
+    caches which sides of split candidate h the piece reaches (``_LEFT | _RIGHT`` bits, 0 not yet
+    known): a piece that passes a node uncut meets the same candidates again in the child.
     """
 
     region: int
@@ -288,11 +292,17 @@ class _Piece:
     tight: np.ndarray
     planes: np.ndarray
     enumerated: int
+    sides: np.ndarray
 
     @functools.cached_property
     def mean(self) -> np.ndarray:
         """The mean of the points (the scoring proxy's stand-in for the piece), computed once if asked."""
         return self.vertices.mean(axis=0)
+
+    @functools.cached_property
+    def radius(self) -> float:
+        """The largest distance of a point from :attr:`mean`."""
+        return float(np.sqrt(np.max(np.sum((self.vertices - self.mean) ** 2, axis=1))))
 
 
 def _enumerated(A: np.ndarray, b: np.ndarray, centre: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -353,12 +363,90 @@ def _edges(piece: _Piece, inner: np.ndarray, outer: np.ndarray) -> tuple[np.ndar
         return edge, False
     doubt = np.flatnonzero((piece.tight[inner].sum(axis=1) > n) & (piece.tight[outer].sum(axis=1) > n))
     if doubt.size:
-        # rank(A_S) ≥ n − 1 exactly when the Gram matrix A_Sᵀ A_S has at most one zero eigenvalue.
-        common = (piece.tight[inner[doubt]] & piece.tight[outer[doubt]]).astype(float)
-        outer_products = (piece.A[:, :, None] * piece.A[:, None, :]).reshape(piece.A.shape[0], -1)
-        gram = (common @ outer_products).reshape(-1, n, n)
-        edge[doubt] = np.linalg.eigvalsh(gram)[:, 1] > TREE_EDGE_RANK_TOL
+        edge[doubt] = _shared_rank_full(piece.A, piece.tight, inner[doubt], outer[doubt], TREE_EDGE_RANK_TOL)
     return edge, bool(doubt.size)
+
+
+@numba.njit(cache=True)
+def _shared_counts(tight: np.ndarray, first: np.ndarray, second: np.ndarray) -> np.ndarray:
+    """Number of tight rows shared by points first[i] and second[j], (first × second).
+
+    Compiled over the rows each point is tight on (a few more than nθ of the piece's rows), on one
+    thread: as a float32 matrix product it went to OpenBLAS threads, which a loaded machine stalls.
+    """
+    n_rows = tight.shape[1]
+    # Row lists of the second points, and for each row the first points tight on it.
+    count = np.zeros((first.size, second.size), dtype=np.int32)
+    members = np.zeros(n_rows + 1, dtype=np.int64)
+    for i in range(first.size):
+        for r in range(n_rows):
+            if tight[first[i], r]:
+                members[r + 1] += 1
+    for r in range(n_rows):
+        members[r + 1] += members[r]
+    fill = members[:-1].copy()
+    holders = np.empty(members[n_rows], dtype=np.int64)
+    for i in range(first.size):
+        for r in range(n_rows):
+            if tight[first[i], r]:
+                holders[fill[r]] = i
+                fill[r] += 1
+    for j in range(second.size):
+        for r in range(n_rows):
+            if tight[second[j], r]:
+                for h in range(members[r], members[r + 1]):
+                    count[holders[h], j] += 1
+    return count
+
+
+@numba.njit(cache=True)
+def _shared_rank_full(A: np.ndarray, tight: np.ndarray, first: np.ndarray, second: np.ndarray,
+                      tol: float) -> np.ndarray:
+    """Whether the rows S tight at both first[k] and second[k] have rank ≥ nθ − 1, for every k.
+
+    rank(A_S) ≥ n − 1 exactly when the Gram matrix G = A_Sᵀ A_S has at most one zero eigenvalue. G
+    is reduced by n − 2 steps of Cholesky with diagonal pivoting; the 2 × 2 Schur complement C left
+    over has λ_max(C) ≥ λ_2(G) (the Schur complement's ascending eigenvalues bound G's from above),
+    and every pivot on the way is ≥ λ_2(G)/n. So "λ_max(C) > tol, no pivot ≤ tol/n" says "rank
+    n − 1" whenever λ_2(G) > tol does, erring towards an edge as :func:`_edges` wants, at ~0.2 µs per
+    pair where LAPACK's batched eigvalsh took ~3 µs (a third of the build time on MPQP1 #4).
+    """
+    n = A.shape[1]
+    full = np.empty(first.size, dtype=np.bool_)
+    G = np.empty((n, n))
+    order = np.empty(n, dtype=np.int64)
+    for k in range(first.size):
+        G[:] = 0.0
+        for r in range(A.shape[0]):
+            if tight[first[k], r] and tight[second[k], r]:
+                for p in range(n):
+                    for q in range(n):
+                        G[p, q] += A[r, p] * A[r, q]
+        for p in range(n):
+            order[p] = p
+        ok = True
+        for step in range(n - 2):
+            best = step
+            for t in range(step + 1, n):
+                if G[order[t], order[t]] > G[order[best], order[best]]:
+                    best = t
+            order[step], order[best] = order[best], order[step]
+            pivot_row = order[step]
+            pivot = G[pivot_row, pivot_row]
+            if pivot <= tol / n:
+                ok = False
+                break
+            for t in range(step + 1, n):
+                factor = G[order[t], pivot_row] / pivot
+                for u in range(step + 1, n):
+                    G[order[t], order[u]] -= factor * G[pivot_row, order[u]]
+        if ok:
+            x, y = order[n - 2], order[n - 1]
+            half_trace = 0.5 * (G[x, x] + G[y, y])
+            half_gap = 0.5 * (G[x, x] - G[y, y])
+            ok = half_trace + np.sqrt(half_gap * half_gap + G[x, y] * G[y, x]) > tol
+        full[k] = ok
+    return full
 
 
 def _cut(piece: _Piece, a: np.ndarray, c: float) -> tuple[_Piece | None, _Piece | None]:
@@ -372,9 +460,7 @@ def _cut(piece: _Piece, a: np.ndarray, c: float) -> tuple[_Piece | None, _Piece 
     below = slack < -TREE_VERTEX_TOL
     above = slack > TREE_VERTEX_TOL
     on = ~(below | above)
-    # Counting shared rows as a float32 product uses BLAS; the counts stay exact far beyond any row count.
-    shared = piece.tight[below].astype(np.float32) @ piece.tight[above].T.astype(np.float32)
-    i, j = np.nonzero(shared >= a.size - 1)
+    i, j = np.nonzero(_shared_counts(piece.tight, np.flatnonzero(below), np.flatnonzero(above)) >= a.size - 1)
     inner, outer = np.flatnonzero(below)[i], np.flatnonzero(above)[j]
     edge, tested = _edges(piece, inner, outer)
     inner, outer = inner[edge], outer[edge]
@@ -422,7 +508,10 @@ def _part(piece: _Piece, a: np.ndarray, c: float, depth: float, inside: np.ndarr
             return None
         points, tight = _enumerated(A, b, centre)
         enumerated = points.shape[0]
-    return _Piece(piece.region, piece.law, A, b, points, tight, piece.planes, enumerated)
+    # A part reaches no side of a plane that the whole piece does not; where the piece reached both,
+    # the part is tested afresh.
+    sides = np.where(piece.sides == _LEFT | _RIGHT, 0, piece.sides).astype(np.int8)
+    return _Piece(piece.region, piece.law, A, b, points, tight, piece.planes, enumerated, sides)
 
 
 def _canonical_planes(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -470,34 +559,76 @@ def _score(pieces: list[_Piece], candidates: np.ndarray, normals: np.ndarray,
     """The candidate plane that minimises the larger number of distinct laws on a side, then the
     larger number of pieces on a side, then the straddling pieces, −1 when no candidate has pieces on
     both sides; and for each piece whether it reaches the plane's left and right sides, (2, pieces)."""
+    if candidates.size == 0:
+        return -1, np.zeros((2, len(pieces)), dtype=bool)
     laws = np.array([p.law for p in pieces])
     law_starts = np.flatnonzero(np.concatenate([[True], laws[1:] != laws[:-1]]))
+    means = np.array([p.mean for p in pieces])
     if candidates.size > _SCORED_CANDIDATES:
         # The exact score costs (all vertices × candidates); a proxy that puts each piece on the side
         # of its vertex mean costs (pieces × candidates) and picks the few worth scoring exactly.
-        means = np.array([p.mean for p in pieces])
         below = normals[candidates] @ means.T <= offsets[candidates, None]
         worst, worst_pieces, _, valid = _balance(below, ~below, law_starts)
         if valid.any():
             order = np.lexsort((candidates, worst_pieces, worst))[:_SCORED_CANDIDATES]
             candidates = candidates[np.sort(order)]
     vertices = np.concatenate([p.vertices for p in pieces])
-    counts = np.array([p.vertices.shape[0] for p in pieces])
-    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    best_key: tuple[int, int, int, int] | None = None
-    best, sides = -1, np.zeros((2, len(pieces)), dtype=bool)
-    chunk = max(1, _SCORE_CHUNK // vertices.shape[0])
-    for lo in range(0, candidates.size, chunk):
-        cand = candidates[lo:lo + chunk]
-        slack = normals[cand] @ vertices.T - offsets[cand, None]
-        right = np.maximum.reduceat(slack, starts, axis=1) > TREE_VERTEX_TOL
-        left = (np.minimum.reduceat(slack, starts, axis=1) < -TREE_VERTEX_TOL) | ~right
-        worst, worst_pieces, straddling, valid = _balance(left, right, law_starts)
-        i = int(np.lexsort((cand, straddling, worst_pieces, worst))[0])
-        key = (int(worst[i]), int(worst_pieces[i]), int(straddling[i]), int(cand[i]))
-        if valid[i] and (best_key is None or key < best_key):
-            best_key, best, sides = key, int(cand[i]), np.stack([left[i], right[i]])
-    return best, sides
+    bounds = np.concatenate([[0], np.cumsum([p.vertices.shape[0] for p in pieces])])
+    radii = np.array([p.radius for p in pieces])
+    sides = np.stack([p.sides[candidates] for p in pieces], axis=1)
+    _reach(normals, offsets, candidates, vertices, bounds, means, radii, TREE_VERTEX_TOL, sides)
+    for piece, known in zip(pieces, sides.T, strict=True):
+        piece.sides[candidates] = known
+    left, right = (sides & _LEFT) != 0, (sides & _RIGHT) != 0
+    worst, worst_pieces, straddling, valid = _balance(left, right, law_starts)
+    i = int(np.lexsort((candidates, straddling, worst_pieces, worst))[0])
+    if not valid[i]:
+        return -1, np.zeros((2, len(pieces)), dtype=bool)
+    return int(candidates[i]), np.stack([left[i], right[i]])
+
+
+@numba.njit(cache=True)
+def _reach(normals: np.ndarray, offsets: np.ndarray, candidates: np.ndarray, vertices: np.ndarray,
+           bounds: np.ndarray, means: np.ndarray, radii: np.ndarray, tol: float, sides: np.ndarray) -> None:
+    """Fill the unknown (0) entries of ``sides`` (candidates × pieces): for candidate plane c and piece
+    p (vertices[bounds[p]:bounds[p + 1]], within ``radii[p]`` of ``means[p]``), _RIGHT when p has a
+    vertex with slack above tol, and _LEFT when it has one below −tol or none to the right.
+
+    A compiled loop rather than a (candidates × vertices) matrix product: a piece whose ball lies
+    clear of the plane is settled without its vertices, the vertex loop stops once both sides are
+    seen, and it runs on one thread, where the product went to OpenBLAS threads that, on a loaded
+    2-core machine, made the whole build 5× slower (MPQP1 #69: 4.1 against 20.7 s).
+    """
+    for i in range(candidates.size):
+        a = normals[candidates[i]]
+        c = offsets[candidates[i]]
+        for p in range(bounds.size - 1):
+            if sides[i, p] != 0:
+                continue
+            centre = -c
+            for j in range(a.size):
+                centre += a[j] * means[p, j]
+            # Unit normals: every vertex's slack lies within radii[p] of the mean's; the margin
+            # covers the rounding of the two sums.
+            reach = radii[p] + tol
+            if centre - reach > tol:
+                sides[i, p] = _RIGHT
+                continue
+            if centre + reach < -tol:
+                sides[i, p] = _LEFT
+                continue
+            below = above = False
+            for v in range(bounds[p], bounds[p + 1]):
+                slack = -c
+                for j in range(a.size):
+                    slack += a[j] * vertices[v, j]
+                if slack < -tol:
+                    below = True
+                elif slack > tol:
+                    above = True
+                if below and above:
+                    break
+            sides[i, p] = (_RIGHT if above else 0) | (_LEFT if below or not above else 0)
 
 
 def _split(pieces: list[_Piece], plane: int, sides: np.ndarray, normals: np.ndarray,
@@ -547,7 +678,7 @@ def _settle(pieces: list[_Piece]) -> list[_Piece]:
         if centre is not None and radius > RADIUS_TOL:
             vertices, tight = _enumerated(piece.A, piece.b, centre)
             settled.append(_Piece(piece.region, piece.law, piece.A, piece.b, vertices, tight, piece.planes,
-                                  vertices.shape[0]))
+                                  vertices.shape[0], np.zeros_like(piece.sides)))
     return settled
 
 
@@ -650,7 +781,8 @@ def build_tree(
         on_row = np.abs(vertices @ A.T - b) <= RADIUS_TOL
         facet = np.count_nonzero(on_row, axis=0) >= ntheta
         planes = np.unique(plane_of_row[bounds[r]:bounds[r + 1]][facet])
-        pieces.append(_Piece(r, int(law_of_region[r]), A, b, vertices, tight, planes, len(vertices)))
+        pieces.append(_Piece(r, int(law_of_region[r]), A, b, vertices, tight, planes, len(vertices),
+                             np.zeros(normals.shape[0], dtype=np.int8)))
     # Wherever two laws meet in a cell they meet across a facet shared by regions of the two laws,
     # and it has pieces on both of its sides; so those facets are scored first, and the others (on
     # the boundary of F, between regions of one law) only where none of them splits the cell, which
