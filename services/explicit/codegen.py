@@ -372,7 +372,7 @@ def python_evaluator(source: str) -> Callable[[Sequence[float] | np.ndarray],
     as numpy scalars make Python arithmetic several times slower); a NaN entry counts as outside. A
     call allocates nothing but Python floats and the result.
     """
-    namespace = {"ndarray": np.ndarray, "array": np.array}
+    namespace = {"ndarray": np.ndarray, "empty": np.empty}
     exec(compile(source, "<explicit law>", "exec"), namespace)
     return namespace["f"]
 
@@ -400,16 +400,25 @@ def python_source(
     K, k, A_F, bound_F = law_arrays(tree, laws_K, laws_k, A_F, bound_F)
     feasible = FeasibleSetTest.of(A_F, bound_F, box_only=tree.outside is not None)
     coords = ", ".join(f"t{j}" for j in range(tree.ntheta))
+    # A wrong length is named here (a try costs nothing in Python ≥ 3.11), for law(θ) and law.point.
     head = (
-        f"def f(theta):\n    {coords}, = theta.tolist() if isinstance(theta, ndarray) else theta\n"
+        f"def f(theta):\n    try:\n"
+        f"        {coords}, = theta.tolist() if isinstance(theta, ndarray) else theta\n"
+        "    except ValueError:\n"
+        f"        raise ValueError(f'theta must have {tree.ntheta} entries, got {{len(theta)}}') from None\n"
         + feasible.source()
     )
 
-    def leaf(law: int) -> str:
+    def leaf(law: int) -> list[str]:
         if law == tree.outside:
-            return "return None"
-        values = ", ".join(_affine(K[law, i].tolist(), k[law, i]) for i in range(K.shape[1]))
-        return f"return array(({values},))" if as_array else f"return ({values},)"
+            return ["return None"]
+        values = [_affine(K[law, i].tolist(), k[law, i]) for i in range(K.shape[1])]
+        if not as_array:
+            return [f"return ({', '.join(values)},)"]
+        # Filled in place: 40 ns less than array((…)) at two outputs, which first builds a tuple
+        # and has numpy discover its type and shape.
+        return [f"u = empty({len(values)})", *(f"u[{i}] = {value}" for i, value in enumerate(values)),
+                "return u"]
 
     conditions = _conditions(tree.normal, tree.offset,
                              _significant(tree.normal, feasible.lower, feasible.upper))
@@ -428,7 +437,7 @@ def python_source(
                 continue
             node, level = item
             if node < 0:
-                lines.append("    " * level + leaf(-node - 1))
+                lines += ["    " * level + statement for statement in leaf(-node - 1)]
             elif level - indent >= _NESTED_DEPTH:
                 functions.append(f"def n{node}({coords}):\n" + "\n".join(nested(node, 1)) + "\n")
                 lines.append("    " * level + f"return n{node}({coords})")

@@ -152,15 +152,11 @@ class ExplicitLaw:
         """The applied law at θ as a new 1-D array, or None when θ lies outside the feasible set 𝓕
         (or is not finite).
 
-        The generated evaluator of :attr:`point`, returning an ndarray: about 0.3 µs more per call
-        than :attr:`point`'s tuple. θ may be a list, a tuple or an ndarray of nθ numbers.
+        The generated evaluator of :attr:`point`, filling an ndarray instead of a tuple: about 0.2 µs
+        more per call than :attr:`point`. θ may be a list, a tuple or an ndarray of nθ numbers; another
+        length raises ValueError.
         """
-        try:
-            return self._array_point(theta)
-        except ValueError:
-            if len(theta) == self.problem.ntheta:
-                raise
-            raise ValueError(f"theta must have {self.problem.ntheta} entries, got {len(theta)}") from None
+        return self._array_point(theta)
 
     @functools.cached_property
     def point(self) -> Callable[[Sequence[float] | np.ndarray], tuple[float, ...] | None]:

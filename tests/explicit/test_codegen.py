@@ -12,7 +12,7 @@ import pytest
 
 from services.explicit._settings import C_FLOAT_MEMBERSHIP_TOL, MEMBERSHIP_TOL
 from services.explicit.codegen import export_c
-from services.explicit.tree import SearchTree, point_evaluator
+from services.explicit.tree import SearchTree
 from tests.explicit.test_tree import (
     N_POINTS,
     Partition,
@@ -20,6 +20,7 @@ from tests.explicit.test_tree import (
     box_points_clear_of_F,
     feasible_tree,
     interior_points,
+    point_evaluator,
     saturated_1d,
     saturated_2d,
     solved_partition,

@@ -16,7 +16,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from services.explicit._settings import MEMBERSHIP_TOL
-from services.explicit.tree import SearchTree, build_tree, point_evaluator
+from services.explicit.codegen import python_evaluator, python_source
+from services.explicit.tree import SearchTree, build_tree
+
+
+def point_evaluator(tree: SearchTree, laws_K: np.ndarray, laws_k: np.ndarray, A_F: np.ndarray,
+                    bound_F: np.ndarray):
+    """The single-point evaluator that ``law.point`` runs (the generated one), over a bare tree."""
+    return python_evaluator(python_source(tree, laws_K, laws_k, A_F, bound_F))
 
 N_POINTS = 10_000
 #: Sample points closer than this to a region boundary (unit rows, θ units) are not used: there the
