@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import bisect
 import functools
 import pathlib
 import time
@@ -24,20 +25,39 @@ _BATCH_CHUNK = 32_768
 def merge_laws(K: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Group identical affine laws u = K_i θ + k_i (to ``LAW_MERGE_TOL`` relative).
 
-    Returns (K_laws, k_laws, law_of_region) with the laws in order of first appearance.
+    Each law joins the nearest earlier representative (max-abs distance, the first on a tie) when
+    that is within the tolerance, and becomes a representative otherwise. Returns (K_laws, k_laws,
+    law_of_region) with the laws in order of first appearance.
+
+    Only representatives whose projection on a fixed weight vector w (|w|₁ = 1) lies within the
+    tolerance of the law's can be within it, as |wᵀ(x − y)| ≤ max|x − y|; they are found by bisection
+    among the sorted projections, so a law is compared with a few representatives instead of all
+    (MPQP1 #25, 5433 distinct laws: 2.0 s comparing each with every earlier one).
     """
     stacked = np.concatenate([K.reshape(K.shape[0], -1), k.reshape(k.shape[0], -1)], axis=1)
     scale = max(1.0, float(np.abs(stacked).max(initial=0.0)))
+    tol = LAW_MERGE_TOL * scale
+    weights = np.sqrt(np.arange(2, stacked.shape[1] + 2, dtype=float))
+    projection = (stacked @ (weights / weights.sum())).tolist()
     law_of_region = np.empty(stacked.shape[0], dtype=int)
     representatives: list[int] = []
-    for i, row in enumerate(stacked):
-        if representatives:
-            distance = np.abs(stacked[representatives] - row).max(axis=1)
-            j = int(np.argmin(distance))
-            if distance[j] <= LAW_MERGE_TOL * scale:
-                law_of_region[i] = j
-                continue
+    # Representatives' projections in ascending order, and their law numbers in the same order.
+    keys: list[float] = []
+    numbers: list[int] = []
+    for i, key in enumerate(projection):
+        lo, hi = bisect.bisect_left(keys, key - tol), bisect.bisect_right(keys, key + tol)
+        best, best_distance = -1, np.inf
+        for j in sorted(numbers[lo:hi]):
+            distance = float(np.abs(stacked[representatives[j]] - stacked[i]).max())
+            if distance < best_distance:
+                best, best_distance = j, distance
+        if best >= 0 and best_distance <= tol:
+            law_of_region[i] = best
+            continue
         law_of_region[i] = len(representatives)
+        at = bisect.bisect_right(keys, key)
+        keys.insert(at, key)
+        numbers.insert(at, len(representatives))
         representatives.append(i)
     return K[representatives], k[representatives], law_of_region
 
