@@ -103,7 +103,10 @@ _LAST: dict[str, Any] = {}
 def _partition_values(law: Any, points: np.ndarray) -> np.ndarray:
     """z*(θ) (applied outputs) by brute-force point location over ``law.regions``: no search tree.
 
-    A point outside the law's feasible set, or in no region (within 1e-7 scaled), gets NaN.
+    Each point takes the law of the region it violates least (scaled distance); a point outside the
+    law's feasible set, or farther than 1e-7 (scaled) from every region, gets NaN. The least violation,
+    not the first region within 1e-7, because regions thinner than that exist (MPQP1 #77: radius
+    7e-8), and a neighbour's law extended across one of them is off by up to 3e-5.
     """
     from services.explicit._settings import MEMBERSHIP_TOL
 
@@ -111,6 +114,22 @@ def _partition_values(law: Any, points: np.ndarray) -> np.ndarray:
     values = np.full((len(points), len(outputs)), np.nan)
     if not len(points):
         return values
+    inside = np.all(points @ law.A_F.T <= law.b_F + MEMBERSHIP_TOL, axis=1)
+    d = 0.5 * (np.asarray(law.problem.theta_max) - np.asarray(law.problem.theta_min))
+    best = np.full(len(points), np.inf)
+    owner = np.full(len(points), -1)
+    for number, region in enumerate(law.regions):
+        norms = np.linalg.norm(region.A_r * d, axis=1)
+        violation = np.max((points @ region.A_r.T - region.b_r) / norms, axis=1, initial=-np.inf)
+        better = violation < best
+        best[better] = violation[better]
+        owner[better] = number
+    located = inside & (best <= 1e-7)
+    for number in np.unique(owner[located]):
+        hit = located & (owner == number)
+        region = law.regions[number]
+        values[hit] = points[hit] @ region.K[outputs].T + region.k[outputs]
+    return values
     inside = np.all(points @ law.A_F.T <= law.b_F + MEMBERSHIP_TOL, axis=1)
     d = 0.5 * (np.asarray(law.problem.theta_max) - np.asarray(law.problem.theta_min))
     todo = inside.copy()
@@ -246,6 +265,19 @@ class TimedWorker:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def tree_row(worker: TimedWorker, limit: float, points: np.ndarray, values: np.ndarray) -> dict:
+    """Build the search tree of the worker's last law (``ours_tree``, killed after ``limit`` s) and
+    evaluate it at ``points``: its depth and seconds, and ``tree_wrong``, the points where it does not
+    give exactly the partition's ``values``; or ``tree_error``."""
+    tree = worker.run("ours_tree", limit, points=points)
+    if "error" in tree:
+        return {"tree_error": tree["error"]}
+    same = np.isnan(tree["values"]) == np.isnan(values)
+    close = np.isclose(tree["values"], values, rtol=1e-9, atol=1e-9)
+    wrong = int(np.sum(~np.all(same & (close | np.isnan(values)), axis=1)))
+    return {"depth": tree["depth"], "tree_seconds": tree["tree_seconds"], "tree_wrong": wrong}
 
 
 # -- checking against the oracle ----------------------------------------------------------------

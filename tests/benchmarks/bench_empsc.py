@@ -30,6 +30,7 @@ from tests.benchmarks import (
     check_against_piqp,
     ppopt_available,
     problem_to_dict,
+    tree_row,
     write_table,
 )
 
@@ -95,15 +96,7 @@ def main(quick: bool = False, *, horizons: tuple[int, ...] | None = None, limit:
                     row.update(regions=res["regions"], laws=res["laws"], seconds=res["seconds"])
                     row.update({k: v for k, v in check_against_piqp(problem, points, res["values"], outputs)
                                 .items() if k in ("max_err", "mismatch")})
-                    tree = workers["ours"].run("ours_tree", TREE_LIMIT, points=points)
-                    if "error" in tree:
-                        row["tree_error"] = tree["error"]
-                    else:
-                        row.update(depth=tree["depth"], tree_seconds=tree["tree_seconds"])
-                        same = np.isnan(tree["values"]) == np.isnan(res["values"])
-                        close = np.isclose(tree["values"], res["values"], rtol=1e-9, atol=1e-9)
-                        row["tree_wrong"] = int(np.sum(~np.all(same & (close | np.isnan(res["values"])),
-                                                               axis=1)))
+                    row.update(tree_row(workers["ours"], TREE_LIMIT, points, res["values"]))
             if "ppopt" in workers:
                 res = workers["ppopt"].run("ppopt", ppopt_limit, problem=data, points=np.zeros((0, 6)),
                                            algorithm=algorithm)

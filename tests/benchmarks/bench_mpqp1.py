@@ -39,6 +39,7 @@ from tests.benchmarks import (
     check_against_piqp,
     ppopt_available,
     problem_to_dict,
+    tree_row,
     write_table,
 )
 from tests.benchmarks.mpqp1 import load_mpqp1
@@ -105,17 +106,8 @@ def run(problems: list, limit: float, n_points: int, which: tuple[str, ...], see
                                mismatch=chk["mismatch"] + cchk["mismatch"])
                     row["oracle_failures"] = (row.get("oracle_failures", 0) + chk["oracle_failures"]
                                               + cchk["oracle_failures"])
-                    tree = (workers["ours"].run("ours_tree", tree_limit, points=points) if tree_limit > 0
-                            else {"error": "skipped"})
-                    if "error" in tree:
-                        row["tree_error"] = tree["error"]
-                    else:
-                        row.update(depth=tree["depth"], tree_seconds=tree["tree_seconds"])
-                        # The tree must locate exactly what the partition locates.
-                        same = np.isnan(tree["values"]) == np.isnan(res["values"])
-                        close = np.isclose(tree["values"], res["values"], rtol=1e-9, atol=1e-9)
-                        row["tree_wrong"] = int(np.sum(~np.all(same & (close | np.isnan(res["values"])),
-                                                               axis=1)))
+                    if tree_limit > 0:
+                        row.update(tree_row(workers["ours"], tree_limit, points, res["values"]))
             if row.get("regions") is not None and row.get("pp_regions") is not None:
                 row["same_regions"] = "yes" if row["regions"] == row["pp_regions"] else "NO"
             notes = [f"{who}: {row[key].split(':')[0]}"

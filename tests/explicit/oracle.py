@@ -30,6 +30,10 @@ PIQP_EPS = 1e-11
 RETRIES = ((1e-9, 5000, True), (1e-7, 20000, True), (1e-9, 5000, False))
 #: Slack (relative to the row scale) under which a row counts as active when polishing and certifying.
 ACTIVE_SLACK = 1e-7
+#: A polished candidate may cost at most this much more (relative) than piqp's own z: piqp may sit
+#: slightly outside the feasible set at a lower cost, but a vertex at MPQP1's ±1e7 bounds costing 1e14
+#: against −436 (#79) is not the optimum, however small its scaled KKT residual.
+POLISH_COST_SLACK = 1e-4
 
 
 @dataclass(frozen=True)
@@ -140,8 +144,9 @@ def _polish(problem, theta: np.ndarray, qp: QPData, z: np.ndarray, lam: np.ndarr
     ``ACTIVE_SLACK`` or 1e-5 of active, and the k rows of least slack for k = 1 … nz. The last catch
     piqp's answers on rows with 1e7 right-hand sides, where its relative tolerance leaves an active
     row slack by ~1e-3 along a flat direction of H (MPQP1 #50: z off by 4.6e-4). A candidate replaces
-    z only when its KKT residual (:func:`kkt_residual`) is smaller than z's own, so polishing never
-    makes the answer worse.
+    z only when its KKT residual (:func:`kkt_residual`) is smaller than z's own and its cost is not
+    above z's by more than ``POLISH_COST_SLACK`` (relative): the residual is scaled by ‖z‖, so alone it
+    can pass a far vertex on 1e7 bounds. Polishing never makes the answer worse.
     """
     if not qp.G.shape[0]:
         return np.linalg.solve(qp.H, -qp.q)
@@ -149,6 +154,11 @@ def _polish(problem, theta: np.ndarray, qp: QPData, z: np.ndarray, lam: np.ndarr
     slack = (qp.h - qp.G @ z) / scale
     nz = qp.H.shape[0]
     best, best_residual = z, kkt_residual(problem, theta, z)
+
+    def cost(x: np.ndarray) -> float:
+        return float(0.5 * x @ qp.H @ x + qp.q @ x)
+
+    cost_ceiling = cost(z) + POLISH_COST_SLACK * max(1.0, abs(cost(z)))
     candidates = {tuple(np.flatnonzero(lam * scale > np.maximum(slack, 0.0)))}
     candidates |= {tuple(np.flatnonzero(slack <= tol)) for tol in (ACTIVE_SLACK, 1e-5)}
     order = np.argsort(slack, kind="stable")
@@ -160,7 +170,7 @@ def _polish(problem, theta: np.ndarray, qp: QPData, z: np.ndarray, lam: np.ndarr
         rhs = np.concatenate([-qp.q, qp.h[active]])
         candidate = np.linalg.lstsq(kkt, rhs, rcond=None)[0][:nz]
         residual = kkt_residual(problem, theta, candidate)
-        if residual < best_residual:
+        if residual < best_residual and cost(candidate) <= cost_ceiling:
             best, best_residual = candidate, residual
     return best
 
