@@ -291,6 +291,11 @@ EXAMINED_ERROR = 1e-6
 KKT_EXACT = 1e-9
 
 
+def _cost(problem: Any, theta: np.ndarray, z: np.ndarray) -> float:
+    """½ zᵀHz + (f + Fθ)ᵀz."""
+    return float(0.5 * z @ problem.H @ z + (problem.f + problem.F @ theta) @ z)
+
+
 def check_against_piqp(problem: Any, points: np.ndarray, values: np.ndarray,
                        outputs: Sequence[int] | None = None) -> dict:
     """Compare solver values at ``points`` with piqp (``tests.explicit.oracle``).
@@ -298,9 +303,10 @@ def check_against_piqp(problem: Any, points: np.ndarray, values: np.ndarray,
     Returns the max relative error where both are feasible (over ``outputs`` of z, default all),
     the count of feasibility disagreements more than ``BOUNDARY_MARGIN`` from the boundary, how
     many points were compared, and at how many the oracle itself failed. Where the error exceeds
-    ``EXAMINED_ERROR`` and all of z is compared, both optimisers' KKT residuals decide: ``piqp_off``
-    counts the points where ours is KKT-exact and piqp's is not, and ``max_err_unexplained`` is the
-    max error over the other points (the error that is ours).
+    ``EXAMINED_ERROR`` and all of z is compared, both optimisers' KKT residuals and costs decide:
+    ``piqp_off`` counts the points where ours is KKT-exact (so feasible) and piqp's is either not
+    KKT-exact or costs more, and ``max_err_unexplained`` is the max error over the other points (the
+    error that is ours).
     """
     from tests.explicit.oracle import PiqpOracle, feasibility_margin, kkt_residual, relative_error, solve_qp
 
@@ -319,7 +325,8 @@ def check_against_piqp(problem: Any, points: np.ndarray, values: np.ndarray,
             worst = max(worst, error)
             if (error > EXAMINED_ERROR and outputs is None
                     and kkt_residual(problem, theta, value) <= KKT_EXACT
-                    and kkt_residual(problem, theta, reference) > KKT_EXACT):
+                    and (kkt_residual(problem, theta, reference) > KKT_EXACT
+                         or _cost(problem, theta, value) < _cost(problem, theta, reference))):
                 piqp_off += 1
             else:
                 unexplained = max(unexplained, error)
