@@ -55,7 +55,7 @@ from services.emulator._settings import (
     STATUS_EVERY_PERIODS,
 )
 from services.plants import PMSMDrive, TruthBatch
-from services.runtime.process import LatencyHistogram
+from services.runtime.process import LatencyHistogram, process_usage
 
 #: Why a lockstep emulator gives up at start.
 NO_RUNTIME = "no runtime came within the start timeout"
@@ -114,6 +114,7 @@ class EmulatorNode:
         self._runtime_alive = threading.Event()
         self._status_seq = 0
         self._loop_started = 0.0
+        self._usage_at_start = (0.0, 0)  # process_usage() when the loop started
         self._wait_ns = self._physics_ns = 0
         self.state = "starting"
         self.reason = ""
@@ -263,6 +264,10 @@ class EmulatorNode:
             "physics_s": self._physics_ns * 1e-9,
             "cpu_latency_held": float(self.options.cpu_latency_held),
         }
+        if self._loop_started:
+            cpu_s, switches = process_usage()
+            counters["cpu_s"] = cpu_s - self._usage_at_start[0]
+            counters["context_switches"] = float(switches - self._usage_at_start[1])
         return Status(
             seq=self._status_seq,
             node=NODE_NAME,
@@ -331,6 +336,7 @@ class EmulatorNode:
             + (f" for {n} periods" if n is not None else "")
             + f", CPU-latency request {'held' if o.cpu_latency_held else 'not held'}"
         )
+        self._usage_at_start = process_usage()
         started = self._loop_started = time.perf_counter()
         tick = started
         sample = self.drive.sample

@@ -43,7 +43,7 @@ from services.control.simulation import RAD_S_PER_RPM
 from services.runtime._settings import NODE_NAME, STATUS_PERIOD_S, SWAP_SUFFIX
 from services.runtime.artefacts import ControllerRef
 from services.runtime.controller import RuntimeController
-from services.runtime.process import LatencyHistogram
+from services.runtime.process import LatencyHistogram, process_usage
 
 #: Capacity of the FIFO channel of the "channel" handler (measurements waiting for the worker).
 CHANNEL_CAPACITY = 256
@@ -124,6 +124,7 @@ class RuntimeNode:
         self._reason = ""
         self._first_problem = ""  # the first problem since the last status, and how many followed
         self._more_problems = 0
+        self._usage_at_ready = (0.0, 0)  # process_usage() when the node declared itself ready
 
     # ----------------------------------------------------------------- per measurement
     def handle(self, data: bytes) -> None:
@@ -243,6 +244,10 @@ class RuntimeNode:
             }
             label = self.active.label
             period = self.active.params.T_s
+        # since ready: the loop's cost, loading and start-up left out
+        cpu_s, switches = process_usage()
+        counters["cpu_s"] = cpu_s - self._usage_at_ready[0]
+        counters["context_switches"] = switches - self._usage_at_ready[1]
         problem, more = self._first_problem, self._more_problems
         self._first_problem, self._more_problems = "", 0
         if more:
@@ -290,6 +295,7 @@ class RuntimeNode:
             subscriber = self.session.declare_subscriber(key, lambda s: self.handle(s.payload.to_bytes()))
         queryable = self.session.declare_queryable(swap_key(self.drive), self._on_swap_query)
         token = self.session.liveliness().declare_token(liveliness_key(self.drive, NODE_NAME))
+        self._usage_at_ready = process_usage()
         status = self._publish_status()
         self.report(
             f"runtime: ready on drive {self.drive} with {status.controller} "

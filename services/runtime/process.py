@@ -7,6 +7,7 @@ import argparse
 import contextlib
 import os
 import pathlib
+import resource
 import signal
 import socket
 import struct
@@ -114,6 +115,16 @@ def tune_process(args: argparse.Namespace, report: Callable[[str], None]) -> Non
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.rt_priority))
         except OSError as error:
             report(f"SCHED_FIFO priority {args.rt_priority} refused ({error}): running unprioritised")
+
+
+def process_usage() -> tuple[float, int]:
+    """CPU time (s) and context switches of this process so far, every thread included.
+
+    Per period, they tell what the loop costs the machine: other jobs stretch a run's wall clock
+    far more than they change these (a preemption adds a switch; evicted caches add CPU time).
+    """
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime, usage.ru_nvcsw + usage.ru_nivcsw
 
 
 class CpuLatencyRequest:

@@ -19,6 +19,9 @@
   CpuLatencyRequest), so idle CPUs poll rather than halt; each run records whether each node held it,
   and the "no CPU-latency request" variants run without. The target in force before the runs is
   recorded too: another process holding a request of its own makes those variants poll all the same.
+- **cost per period**: CPU time and context switches of each process (every thread) per period.
+  Other jobs on the machine stretch the wall clock of a run far more than these, so they compare
+  variants measured at different moments better than the rates do.
 
 The controller is the shipped paper-a-empsc when the store holds it, else a short-horizon EMPSC
 compiled into a scratch store (its look-up is cheaper, which flatters nothing but the runtime's share).
@@ -117,8 +120,11 @@ def _runtime_p99(children: Children, name: str) -> float | None:
     return float(found.group(1)) * 1e-6 if found else None
 
 
-def _runtime_held(children: Children, name: str) -> bool:
-    return "CPU-latency request held" in children.output(name)
+def _runtime_counters(children: Children, name: str) -> dict:
+    found = re.search(r"^runtime: stopped (\{.*\}) latency", children.output(name), re.MULTILINE)
+    if found is None:
+        raise RuntimeError(f"{name} printed no final counters:\n{children.output(name)[-2000:]}")
+    return json.loads(found.group(1))
 
 
 def _target_in_force() -> int | None:
@@ -181,9 +187,20 @@ def run_loop(
         summary = _summary(children, "emulator")
         summary["cpu_latency_target_before_us"] = target_before
         summary["runtime_compute_p99_s"] = _runtime_p99(children, "runtime")
+        runtime = _runtime_counters(children, "runtime")
         summary["cpu_latency_held"] = {
             "emulator": bool(summary["cpu_latency_held"]),
-            "runtime": _runtime_held(children, "runtime"),
+            "runtime": bool(runtime["cpu_latency_held"]),
+        }
+        # what one period costs each process, whatever else the machine runs (see process_usage)
+        periods = max(summary["period"], 1.0)
+        summary["cpu_per_period_s"] = {
+            "emulator": summary["cpu_s"] / periods,
+            "runtime": runtime["cpu_s"] / periods,
+        }
+        summary["switches_per_period"] = {
+            "emulator": summary["context_switches"] / periods,
+            "runtime": runtime["context_switches"] / periods,
         }
         return summary
     finally:
@@ -207,6 +224,8 @@ def _lockstep(
         "runtime_compute_p99_s": s["runtime_compute_p99_s"],
         "cpu_latency_held": s["cpu_latency_held"],
         "cpu_latency_target_before_us": s["cpu_latency_target_before_us"],
+        "cpu_per_period_s": s["cpu_per_period_s"],
+        "switches_per_period": s["switches_per_period"],
     }
 
 
@@ -237,6 +256,8 @@ def _realtime(
         "safe_entries": s["safe_entries"],
         "cpu_latency_held": s["cpu_latency_held"],
         "cpu_latency_target_before_us": s["cpu_latency_target_before_us"],
+        "cpu_per_period_s": s["cpu_per_period_s"],
+        "switches_per_period": s["switches_per_period"],
     }
 
 
@@ -288,6 +309,15 @@ def _us(value: float | None) -> str:
     return "-" if value is None else f"{value * 1e6:.0f}"
 
 
+def _cost(r: dict) -> str:
+    """CPU µs and context switches per period, emulator / runtime."""
+    cpu, switches = r["cpu_per_period_s"], r["switches_per_period"]
+    return (
+        f"{cpu['emulator'] * 1e6:.0f}/{cpu['runtime'] * 1e6:.0f} "
+        f"{switches['emulator']:.1f}/{switches['runtime']:.1f}"
+    )
+
+
 def _request(r: dict) -> str:
     """Which nodes held the CPU-latency request, and the target in force before the run (µs)."""
     held = "+".join(node[0] for node, yes in r["cpu_latency_held"].items() if yes) or "none"
@@ -303,25 +333,26 @@ def _print_table(results: dict) -> None:
     )
     print(
         f"{'lockstep':<34} {'periods/s':>10} {'w/o physics':>12} {'physics':>8} "
-        f"{'rt p50 µs':>10} {'rt p99 µs':>10} {'request':>14}"
+        f"{'rt p50 µs':>10} {'rt p99 µs':>10} {'cpu µs, switches':>17} {'request':>14}"
     )
     for name, r in results["lockstep"].items():
         print(
             f"{name:<34} {r['periods_per_s']:>10.0f} {r['periods_per_s_without_physics'] or 0:>12.0f} "
             f"{r['physics_share']:>8.0%} {_us(r['round_trip_p50_s']):>10} {_us(r['round_trip_p99_s']):>10} "
-            f"{_request(r):>14}"
+            f"{_cost(r):>17} {_request(r):>14}"
         )
     print(
         f"\n{'realtime, T_s = 0.5 ms':<34} {'periods/s':>10} {'missed':>8} {'overrun':>8} {'p50 µs':>8} "
-        f"{'p99 µs':>8} {'rt p99 µs':>10} {'request':>14}"
+        f"{'p99 µs':>8} {'rt p99 µs':>10} {'cpu µs, switches':>17} {'request':>14}"
     )
     for name, r in results["realtime"].items():
         print(
             f"{name:<34} {r['periods_per_s']:>10.0f} {r['missed_fraction']:>8.2%} "
             f"{r['overrun_fraction']:>8.1%} "
             f"{_us(r['latency_p50_s']):>8} {_us(r['latency_p99_s']):>8} "
-            f"{_us(r['runtime_compute_p99_s']):>10} {_request(r):>14}"
+            f"{_us(r['runtime_compute_p99_s']):>10} {_cost(r):>17} {_request(r):>14}"
         )
+    print("cpu µs, switches: CPU time and context switches per period, emulator/runtime (every thread)")
     print("request: which nodes held the CPU-latency request (e, r) / the target in force before, µs\n")
     for key, t in results["targets"].items():
         print(f"{key}: best {t['best']:.4g} against {t['target']:.4g}: {'met' if t['met'] else 'MISSED'}")

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
-from services.runtime.process import LatencyHistogram
+from services.runtime.process import LatencyHistogram, process_usage
 
 
 def test_percentiles_match_numpy_to_one_bin() -> None:
@@ -28,3 +30,14 @@ def test_latencies_past_the_last_bin_report_the_largest() -> None:
 
 def test_no_latency_yet_gives_none() -> None:
     assert LatencyHistogram().percentiles() == (None, None)
+
+
+def test_process_usage_counts_cpu_time_and_switches() -> None:
+    cpu_before, switches_before = process_usage()
+    deadline = time.process_time() + 0.05
+    while time.process_time() < deadline:  # 50 ms of CPU
+        pass
+    time.sleep(0.01)  # blocks: at least one voluntary switch
+    cpu_after, switches_after = process_usage()
+    assert cpu_after - cpu_before >= 0.04
+    assert switches_after > switches_before
