@@ -4,7 +4,8 @@
     .venv/bin/python -m tests.benchmarks.bench_loop --quick    # lockstep 0.5 s, realtime 2 s per variant
 
 - **lockstep**: closed-loop periods per second of wall clock, emulator and runtime in two processes
-  (target ≥ 5000/s), with and without the truth channel, and over Zenoh's low-latency transport.
+  (target ≥ 5000/s), with and without the truth channel, over Zenoh's low-latency transport, without
+  the CPU-latency request, and under SCHED_FIFO (alone and with the low-latency transport).
   The emulator reports where its wall clock went: waiting for the command (bus + runtime) or
   simulating the drive (services.plants.PMSMDrive.step), so the rate the bus and runtime alone would
   allow (periods / wait time) is reported beside the real one.
@@ -12,9 +13,9 @@
   (one period after the measurement; target ≤ 0.1 %) and the p99 measurement-to-command latency seen
   by the emulator (target < 300 µs), for each variant of VARIANTS: express publishers, busy-wait
   pacing, the channel handler instead of the callback, CPU affinity, a 0.1 ms GIL switch interval,
-  the low-latency transport, nice −15, SCHED_FIFO (alone, with express, with the channel), and all
-  of them. A period the emulator itself starts more than T_s/2 late (its physics or the OS) is an
-  overrun, counted apart.
+  the low-latency transport, nice −15, SCHED_FIFO (alone, with express, with the low-latency
+  transport, with the channel), no CPU-latency request, and all of them. A period the emulator
+  itself starts more than T_s/2 late (its physics or the OS) is an overrun, counted apart.
 - **CPU-latency request**: both nodes hold a 0 µs PM QoS request by default (services.runtime.process.
   CpuLatencyRequest), so idle CPUs poll rather than halt; each run records whether each node held it,
   and the "no CPU-latency request" variants run without. The target in force before the runs is
@@ -54,16 +55,23 @@ READY_TIMEOUT_S = 120.0
 RUN_TIMEOUT_S = 900.0
 #: The nodes' option that leaves idle CPUs free to halt (no PM QoS request).
 NO_REQUEST = "--no-cpu-latency-request"
+#: The nodes' option for Zenoh's low-latency transport (services.bus.session.low_latency).
+LOW_LATENCY = "--zenoh-low-latency"
+#: SCHED_FIFO priority of the variants that ask for one (both nodes).
+RT_PRIORITY = "50"
 #: name -> (emulator options, runtime options) of the lockstep runs.
 LOCKSTEP_VARIANTS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "with truth": ((), ()),
     "without truth": (("--no-truth",), ()),
-    "with truth, low-latency transport": (("--zenoh-low-latency",), ("--zenoh-low-latency",)),
+    "with truth, low-latency transport": ((LOW_LATENCY,), (LOW_LATENCY,)),
     "with truth, no CPU-latency request": ((NO_REQUEST,), (NO_REQUEST,)),
+    "with truth, SCHED_FIFO": (("--rt-priority", RT_PRIORITY), ("--rt-priority", RT_PRIORITY)),
+    "with truth, SCHED_FIFO, low-latency": (
+        ("--rt-priority", RT_PRIORITY, LOW_LATENCY),
+        ("--rt-priority", RT_PRIORITY, LOW_LATENCY),
+    ),
 }
 QUICK_LOCKSTEP = ("with truth", "with truth, no CPU-latency request")
-#: SCHED_FIFO priority of the variants that ask for one (both nodes).
-RT_PRIORITY = "50"
 #: name -> (emulator options, runtime options, environment of both). Two cores here: the emulator on
 #: CPU 0, the runtime on CPU 1. The last variant shortens Python's GIL switch interval from 5 ms to
 #: 0.1 ms in both nodes.
@@ -76,12 +84,17 @@ VARIANTS: dict[str, tuple[tuple[str, ...], tuple[str, ...], dict[str, str]]] = {
     "channel handler (emulator, polled)": (("--handler", "channel"), (), {}),
     "cpu affinity": (("--cpu", "0"), ("--cpu", "1"), {}),
     "GIL switch interval 0.1 ms": ((), (), {ENV_SWITCH_INTERVAL: "0.0001"}),
-    "low-latency transport": (("--zenoh-low-latency",), ("--zenoh-low-latency",), {}),
+    "low-latency transport": ((LOW_LATENCY,), (LOW_LATENCY,), {}),
     "nice -15": (("--nice", "-15"), ("--nice", "-15"), {}),
     "SCHED_FIFO": (("--rt-priority", RT_PRIORITY), ("--rt-priority", RT_PRIORITY), {}),
     "SCHED_FIFO + express": (
         ("--rt-priority", RT_PRIORITY, "--express"),
         ("--rt-priority", RT_PRIORITY, "--express"),
+        {},
+    ),
+    "SCHED_FIFO + low-latency transport": (
+        ("--rt-priority", RT_PRIORITY, LOW_LATENCY),
+        ("--rt-priority", RT_PRIORITY, LOW_LATENCY),
         {},
     ),
     "SCHED_FIFO + channel (runtime)": (
