@@ -298,11 +298,6 @@ class _Piece:
         """The mean of the points (the scoring proxy's stand-in for the piece), computed once if asked."""
         return self.vertices.mean(axis=0)
 
-    @functools.cached_property
-    def radius(self) -> float:
-        """The largest distance of a point from :attr:`mean`."""
-        return float(np.sqrt(np.max(np.sum((self.vertices - self.mean) ** 2, axis=1))))
-
 
 def _enumerated(A: np.ndarray, b: np.ndarray, centre: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Vertices of {A s ≤ b} (unit rows) around the interior point ``centre``, and their tight rows."""
@@ -562,10 +557,10 @@ def _score(pieces: list[_Piece], candidates: np.ndarray, normals: np.ndarray,
         return -1, np.zeros((2, len(pieces)), dtype=bool)
     laws = np.array([p.law for p in pieces])
     law_starts = np.flatnonzero(np.concatenate([[True], laws[1:] != laws[:-1]]))
-    means = np.array([p.mean for p in pieces])
     if candidates.size > _SCORED_CANDIDATES:
         # The exact score costs (all vertices × candidates); a proxy that puts each piece on the side
         # of its vertex mean costs (pieces × candidates) and picks the few worth scoring exactly.
+        means = np.array([p.mean for p in pieces])
         below = normals[candidates] @ means.T <= offsets[candidates, None]
         worst, worst_pieces, _, valid = _balance(below, ~below, law_starts)
         if valid.any():
@@ -573,9 +568,8 @@ def _score(pieces: list[_Piece], candidates: np.ndarray, normals: np.ndarray,
             candidates = candidates[np.sort(order)]
     vertices = np.concatenate([p.vertices for p in pieces])
     bounds = np.concatenate([[0], np.cumsum([p.vertices.shape[0] for p in pieces])])
-    radii = np.array([p.radius for p in pieces])
     sides = np.stack([p.sides[candidates] for p in pieces], axis=1)
-    _reach(normals, offsets, candidates, vertices, bounds, means, radii, TREE_VERTEX_TOL, sides)
+    _reach(normals, offsets, candidates, vertices, bounds, TREE_VERTEX_TOL, sides)
     for piece, known in zip(pieces, sides.T, strict=True):
         piece.sides[candidates] = known
     left, right = (sides & _LEFT) != 0, (sides & _RIGHT) != 0
@@ -588,33 +582,20 @@ def _score(pieces: list[_Piece], candidates: np.ndarray, normals: np.ndarray,
 
 @numba.njit(cache=True)
 def _reach(normals: np.ndarray, offsets: np.ndarray, candidates: np.ndarray, vertices: np.ndarray,
-           bounds: np.ndarray, means: np.ndarray, radii: np.ndarray, tol: float, sides: np.ndarray) -> None:
+           bounds: np.ndarray, tol: float, sides: np.ndarray) -> None:
     """Fill the unknown (0) entries of ``sides`` (candidates × pieces): for candidate plane c and piece
-    p (vertices[bounds[p]:bounds[p + 1]], within ``radii[p]`` of ``means[p]``), _RIGHT when p has a
-    vertex with slack above tol, and _LEFT when it has one below −tol or none to the right.
+    p (vertices[bounds[p]:bounds[p + 1]]), _RIGHT when p has a vertex with slack above tol, and _LEFT
+    when it has one below −tol or none to the right.
 
-    A compiled loop rather than a (candidates × vertices) matrix product: a piece whose ball lies
-    clear of the plane is settled without its vertices, the vertex loop stops once both sides are
-    seen, and it runs on one thread, where the product went to OpenBLAS threads that, on a loaded
-    2-core machine, made the whole build 5× slower (MPQP1 #69: 4.1 against 20.7 s).
+    A compiled loop rather than a (candidates × vertices) matrix product: it stops on a piece once
+    both sides are seen, and it runs on one thread, where the product went to OpenBLAS threads that,
+    on a loaded 2-core machine, made the whole build 5× slower (MPQP1 #69: 4.1 against 20.7 s).
     """
     for i in range(candidates.size):
         a = normals[candidates[i]]
         c = offsets[candidates[i]]
         for p in range(bounds.size - 1):
             if sides[i, p] != 0:
-                continue
-            centre = -c
-            for j in range(a.size):
-                centre += a[j] * means[p, j]
-            # Unit normals: every vertex's slack lies within radii[p] of the mean's; the margin
-            # covers the rounding of the two sums.
-            reach = radii[p] + tol
-            if centre - reach > tol:
-                sides[i, p] = _RIGHT
-                continue
-            if centre + reach < -tol:
-                sides[i, p] = _LEFT
                 continue
             below = above = False
             for v in range(bounds[p], bounds[p + 1]):
