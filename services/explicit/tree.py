@@ -80,9 +80,7 @@ class SearchTree:
     root: int
     depth: int
     outside: int | None = None
-    _nodes: tuple = field(init=False, repr=False)
     _children: np.ndarray = field(init=False, repr=False)
-    _locate: Callable[[Sequence[float]], int] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         self.normal = np.ascontiguousarray(self.normal, dtype=float).reshape(-1, self.normal.shape[-1])
@@ -98,17 +96,26 @@ class SearchTree:
         children = np.concatenate([self.left, self.right, [self.root]])
         if np.any(children >= n):
             raise ValueError("a child index points past the last node")
-        # One tuple per node, (a_1, …, a_nθ, offset, left, right), so that the single-point descent
-        # touches only Python floats and ints: indexing numpy arrays element-wise costs ~100 ns each.
-        self._nodes = tuple(
+        self._children = np.stack([self.left, self.right], axis=1)
+
+    @functools.cached_property
+    def _nodes(self) -> tuple:
+        """One tuple per node, (a_1, …, a_nθ, offset, left, right), so that the single-point descent
+        touches only Python floats and ints: indexing numpy arrays element-wise costs ~100 ns each."""
+        return tuple(
             (*row, c, lo, hi)
             for row, c, lo, hi in zip(
                 self.normal.tolist(), self.offset.tolist(), self.left.tolist(), self.right.tolist(),
                 strict=True,
             )
         )
-        self._locate = _compile_locate(self)
-        self._children = np.stack([self.left, self.right], axis=1)
+
+    @functools.cached_property
+    def _locate(self) -> Callable[[Sequence[float]], int]:
+        """The generated single-point descent, compiled on first use: the law's evaluators are
+        generated apart (services.explicit.codegen), so a tree that only serves them never pays for it
+        (0.84 s of a 12 s build on MPQP1 #56, 13 765 nodes)."""
+        return _compile_locate(self)
 
     @property
     def ntheta(self) -> int:
