@@ -70,7 +70,8 @@ def register_serve(serve_subparsers: argparse._SubParsersAction) -> None:
     )
     tuning.add_argument("--no-truth", action="store_true", help="do not publish the truth channel")
     add_process_arguments(tuning)
-    add_zenoh_arguments(pmsm)
+    # the loop's messages are small: the low-latency transport (fewer thread hand-offs) by default
+    add_zenoh_arguments(pmsm, low_latency_default=True)
     pmsm.set_defaults(func=_serve_pmsm)
 
 
