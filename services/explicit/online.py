@@ -76,6 +76,9 @@ class PointSolver:
 
     def __call__(self, theta: np.ndarray) -> np.ndarray | None:
         """The optimiser z*(θ), or None when the QP is infeasible at θ."""
+        # piqp needs many iterations to give up on an infeasible QP; a known certificate is a proof.
+        if self.feasible.certainly_infeasible(theta):
+            return None
         solved, z, _, _ = self._qp.solve(theta)
         if solved:
             return z
@@ -131,13 +134,19 @@ class FeasibilityTest:
         self.problem = problem
         self._certificates = np.zeros((0, problem.m))
 
-    def __call__(self, theta: np.ndarray) -> bool:
+    def certainly_infeasible(self, theta: np.ndarray) -> bool:
+        """Whether a remembered certificate proves the QP infeasible at θ (no LP is solved)."""
+        if not self._certificates.shape[0]:
+            return False
         p = self.problem
-        if self._certificates.shape[0]:
-            rhs = p.b + p.B @ theta
-            bound = -(self._certificates @ rhs) / (self._certificates @ _row_scales(p, rhs))
-            if np.any(bound > FEASIBILITY_TOL):
-                return False
+        rhs = p.b + p.B @ theta
+        bound = -(self._certificates @ rhs) / (self._certificates @ _row_scales(p, rhs))
+        return bool(np.any(bound > FEASIBILITY_TOL))
+
+    def __call__(self, theta: np.ndarray) -> bool:
+        if self.certainly_infeasible(theta):
+            return False
+        p = self.problem
         feasible, w = _feasibility_lp(p, theta)
         if w is not None:
             # Kept only when wᵀA vanishes to rounding, since the bound holds for every z only then.
