@@ -69,12 +69,8 @@ def open_session(config: zenoh.Config | None = None) -> zenoh.Session:
     return zenoh.open(config if config is not None else resolve_config())
 
 
-def add_zenoh_arguments(parser: argparse.ArgumentParser, low_latency_default: bool = False) -> None:
-    """Add ``--zenoh-config``, ``--zenoh-port`` and the choice of transport to a node's command.
-
-    With ``low_latency_default`` (the loop nodes) the low-latency transport is on unless
-    ``--no-zenoh-low-latency``; otherwise off unless ``--zenoh-low-latency``.
-    """
+def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add ``--zenoh-config`` and ``--zenoh-port`` to a node's command."""
     group = parser.add_argument_group("Zenoh")
     group.add_argument(
         "--zenoh-config", metavar="FILE", default=None,
@@ -85,15 +81,9 @@ def add_zenoh_arguments(parser: argparse.ArgumentParser, low_latency_default: bo
         help=f"rendezvous port of the loopback peers (default: ${ENV_PORT}, else {DEFAULT_PORT})",
     )
     group.add_argument(
-        "--zenoh-low-latency", action="store_true", default=low_latency_default,
-        help="Zenoh's low-latency transport (no transmission queue, no QoS; see low_latency())"
-        + (" (the default)" if low_latency_default else ""),
+        "--zenoh-low-latency", action="store_true",
+        help="Zenoh's low-latency transport (no transmission queue, no QoS; see low_latency())",
     )
-    if low_latency_default:
-        group.add_argument(
-            "--no-zenoh-low-latency", dest="zenoh_low_latency", action="store_false",
-            help="Zenoh's default transport (queued, with priorities; messages of any size)",
-        )
 
 
 def low_latency(config: zenoh.Config) -> zenoh.Config:

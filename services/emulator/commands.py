@@ -70,8 +70,7 @@ def register_serve(serve_subparsers: argparse._SubParsersAction) -> None:
     )
     tuning.add_argument("--no-truth", action="store_true", help="do not publish the truth channel")
     add_process_arguments(tuning)
-    # the loop's messages are small: the low-latency transport (fewer thread hand-offs) by default
-    add_zenoh_arguments(pmsm, low_latency_default=True)
+    add_zenoh_arguments(pmsm)
     pmsm.set_defaults(func=_serve_pmsm)
 
 

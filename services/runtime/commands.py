@@ -64,8 +64,7 @@ def register_serve(serve_subparsers: argparse._SubParsersAction) -> None:
         "--inject-loss", type=float, default=0.0, help="drop this fraction of the measurements on arrival"
     )
     faults.add_argument("--loss-seed", type=int, default=0)
-    # the loop's messages are small: the low-latency transport (fewer thread hand-offs) by default
-    add_zenoh_arguments(parser, low_latency_default=True)
+    add_zenoh_arguments(parser)
     parser.set_defaults(func=_serve_runtime)
 
     artefacts = serve_subparsers.add_parser(
@@ -94,10 +93,6 @@ def _serve_runtime(args: argparse.Namespace) -> int:
     report = printer()
     tune_process(args, report)
     stop = stop_on_signals()
-    if args.from_zenoh and args.zenoh_low_latency:
-        # that transport drops every message over 64 KiB, and an artefact's files are larger
-        args.zenoh_low_latency = False
-        report("runtime: artefacts come over Zenoh: the default transport, not the low-latency one")
     with cpu_latency_request(args, report) as request, open_session(config_from_args(args)) as session:
         load = _loader(args, session)
         try:

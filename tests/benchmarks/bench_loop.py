@@ -4,9 +4,8 @@
     .venv/bin/python -m tests.benchmarks.bench_loop --quick    # lockstep 0.5 s, realtime 2 s per variant
 
 - **lockstep**: closed-loop periods per second of wall clock, emulator and runtime in two processes
-  (target ≥ 5000/s), with and without the truth channel, over Zenoh's default transport instead of
-  the low-latency one the nodes use, without the CPU-latency request, and under SCHED_FIFO (alone and
-  over the default transport).
+  (target ≥ 5000/s), with and without the truth channel, over Zenoh's low-latency transport, without
+  the CPU-latency request, and under SCHED_FIFO (alone and with the low-latency transport).
   The emulator reports where its wall clock went: waiting for the command (bus + runtime) or
   simulating the drive (services.plants.PMSMDrive.step), so the rate the bus and runtime alone would
   allow (periods / wait time) is reported beside the real one.
@@ -14,10 +13,9 @@
   (one period after the measurement; target ≤ 0.1 %) and the p99 measurement-to-command latency seen
   by the emulator (target < 300 µs), for each variant of VARIANTS: express publishers, busy-wait
   pacing, the channel handler instead of the callback, CPU affinity, a 0.1 ms GIL switch interval,
-  Zenoh's default transport instead of the low-latency one, nice −15, SCHED_FIFO (alone, with
-  express, over the default transport, with the channel), no CPU-latency request, and all of them.
-  A period the emulator itself starts more than T_s/2 late (its physics or the OS) is an overrun,
-  counted apart.
+  the low-latency transport, nice −15, SCHED_FIFO (alone, with express, with the low-latency
+  transport, with the channel), no CPU-latency request, and all of them. A period the emulator
+  itself starts more than T_s/2 late (its physics or the OS) is an overrun, counted apart.
 - **CPU-latency request**: both nodes hold a 0 µs PM QoS request by default (services.runtime.process.
   CpuLatencyRequest), so idle CPUs poll rather than halt; each run records whether each node held it,
   and the "no CPU-latency request" variants run without. The target in force before the runs is
@@ -57,21 +55,20 @@ READY_TIMEOUT_S = 120.0
 RUN_TIMEOUT_S = 900.0
 #: The nodes' option that leaves idle CPUs free to halt (no PM QoS request).
 NO_REQUEST = "--no-cpu-latency-request"
-#: The nodes' option for Zenoh's default transport instead of the low-latency one they use otherwise
-#: (services.bus.session.low_latency).
-DEFAULT_TRANSPORT = "--no-zenoh-low-latency"
+#: The nodes' option for Zenoh's low-latency transport (services.bus.session.low_latency).
+LOW_LATENCY = "--zenoh-low-latency"
 #: SCHED_FIFO priority of the variants that ask for one (both nodes).
 RT_PRIORITY = "50"
 #: name -> (emulator options, runtime options) of the lockstep runs.
 LOCKSTEP_VARIANTS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "with truth": ((), ()),
     "without truth": (("--no-truth",), ()),
-    "with truth, default transport": ((DEFAULT_TRANSPORT,), (DEFAULT_TRANSPORT,)),
+    "with truth, low-latency transport": ((LOW_LATENCY,), (LOW_LATENCY,)),
     "with truth, no CPU-latency request": ((NO_REQUEST,), (NO_REQUEST,)),
     "with truth, SCHED_FIFO": (("--rt-priority", RT_PRIORITY), ("--rt-priority", RT_PRIORITY)),
-    "with truth, SCHED_FIFO, default transport": (
-        ("--rt-priority", RT_PRIORITY, DEFAULT_TRANSPORT),
-        ("--rt-priority", RT_PRIORITY, DEFAULT_TRANSPORT),
+    "with truth, SCHED_FIFO, low-latency": (
+        ("--rt-priority", RT_PRIORITY, LOW_LATENCY),
+        ("--rt-priority", RT_PRIORITY, LOW_LATENCY),
     ),
 }
 QUICK_LOCKSTEP = ("with truth", "with truth, no CPU-latency request")
@@ -87,7 +84,7 @@ VARIANTS: dict[str, tuple[tuple[str, ...], tuple[str, ...], dict[str, str]]] = {
     "channel handler (emulator, polled)": (("--handler", "channel"), (), {}),
     "cpu affinity": (("--cpu", "0"), ("--cpu", "1"), {}),
     "GIL switch interval 0.1 ms": ((), (), {ENV_SWITCH_INTERVAL: "0.0001"}),
-    "default transport": ((DEFAULT_TRANSPORT,), (DEFAULT_TRANSPORT,), {}),
+    "low-latency transport": ((LOW_LATENCY,), (LOW_LATENCY,), {}),
     "nice -15": (("--nice", "-15"), ("--nice", "-15"), {}),
     "SCHED_FIFO": (("--rt-priority", RT_PRIORITY), ("--rt-priority", RT_PRIORITY), {}),
     "SCHED_FIFO + express": (
@@ -95,9 +92,9 @@ VARIANTS: dict[str, tuple[tuple[str, ...], tuple[str, ...], dict[str, str]]] = {
         ("--rt-priority", RT_PRIORITY, "--express"),
         {},
     ),
-    "SCHED_FIFO + default transport": (
-        ("--rt-priority", RT_PRIORITY, DEFAULT_TRANSPORT),
-        ("--rt-priority", RT_PRIORITY, DEFAULT_TRANSPORT),
+    "SCHED_FIFO + low-latency transport": (
+        ("--rt-priority", RT_PRIORITY, LOW_LATENCY),
+        ("--rt-priority", RT_PRIORITY, LOW_LATENCY),
         {},
     ),
     "SCHED_FIFO + channel (runtime)": (

@@ -67,12 +67,3 @@ def test_low_latency_option_sets_the_transport_and_turns_qos_off():
     assert json.loads(config.get_json("transport/unicast/qos/enabled")) is False
     plain = config_from_args(parser.parse_args(["--zenoh-port", "7125"]))
     assert json.loads(plain.get_json("transport/unicast/lowlatency")) is False
-
-
-def test_loop_nodes_default_to_the_low_latency_transport_and_can_leave_it():
-    parser = argparse.ArgumentParser()
-    add_zenoh_arguments(parser, low_latency_default=True)
-    default = config_from_args(parser.parse_args(["--zenoh-port", "7125"]))
-    assert json.loads(default.get_json("transport/unicast/lowlatency")) is True
-    plain = config_from_args(parser.parse_args(["--zenoh-port", "7125", "--no-zenoh-low-latency"]))
-    assert json.loads(plain.get_json("transport/unicast/lowlatency")) is False
