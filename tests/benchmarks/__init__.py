@@ -291,11 +291,6 @@ EXAMINED_ERROR = 1e-6
 KKT_EXACT = 1e-9
 
 
-def _cost(problem: Any, theta: np.ndarray, z: np.ndarray) -> float:
-    """½ zᵀHz + (f + Fθ)ᵀz."""
-    return float(0.5 * z @ problem.H @ z + (problem.f + problem.F @ theta) @ z)
-
-
 def check_against_piqp(problem: Any, points: np.ndarray, values: np.ndarray,
                        outputs: Sequence[int] | None = None) -> dict:
     """Compare solver values at ``points`` with piqp (``tests.explicit.oracle``).
@@ -308,7 +303,15 @@ def check_against_piqp(problem: Any, points: np.ndarray, values: np.ndarray,
     KKT-exact or costs more, and ``max_err_unexplained`` is the max error over the other points (the
     error that is ours).
     """
-    from tests.explicit.oracle import PiqpOracle, feasibility_margin, kkt_residual, relative_error, solve_qp
+    from tests.explicit.oracle import (
+        PiqpOracle,
+        feasibility_margin,
+        kkt_residual,
+        qp_at,
+        qp_cost,
+        relative_error,
+        solve_qp,
+    )
 
     oracle = PiqpOracle()
     selected = slice(None) if outputs is None else list(outputs)
@@ -322,11 +325,12 @@ def check_against_piqp(problem: Any, points: np.ndarray, values: np.ndarray,
         feasible = not np.any(np.isnan(value))
         if reference is not None and feasible:
             error = relative_error(value, reference[selected])
+            qp = qp_at(problem, theta)
             worst = max(worst, error)
             if (error > EXAMINED_ERROR and outputs is None
                     and kkt_residual(problem, theta, value) <= KKT_EXACT
                     and (kkt_residual(problem, theta, reference) > KKT_EXACT
-                         or _cost(problem, theta, value) < _cost(problem, theta, reference))):
+                         or qp_cost(qp, value) < qp_cost(qp, reference))):
                 piqp_off += 1
             else:
                 unexplained = max(unexplained, error)

@@ -110,6 +110,11 @@ class PiqpOracle:
 _DEFAULT = PiqpOracle()
 
 
+def qp_cost(qp: QPData, z: np.ndarray) -> float:
+    """The cost ½ zᵀHz + qᵀz of the QP at one θ (q = f + Fθ)."""
+    return float(0.5 * z @ qp.H @ z + qp.q @ z)
+
+
 def _row_scale(G: np.ndarray, h: np.ndarray) -> np.ndarray:
     return np.maximum(np.maximum(np.linalg.norm(G, axis=1), np.abs(h)), 1.0)
 
@@ -154,11 +159,7 @@ def _polish(problem, theta: np.ndarray, qp: QPData, z: np.ndarray, lam: np.ndarr
     slack = (qp.h - qp.G @ z) / scale
     nz = qp.H.shape[0]
     best, best_residual = z, kkt_residual(problem, theta, z)
-
-    def cost(x: np.ndarray) -> float:
-        return float(0.5 * x @ qp.H @ x + qp.q @ x)
-
-    cost_ceiling = cost(z) + POLISH_COST_SLACK * max(1.0, abs(cost(z)))
+    cost_ceiling = qp_cost(qp, z) + POLISH_COST_SLACK * max(1.0, abs(qp_cost(qp, z)))
     candidates = {tuple(np.flatnonzero(lam * scale > np.maximum(slack, 0.0)))}
     candidates |= {tuple(np.flatnonzero(slack <= tol)) for tol in (ACTIVE_SLACK, 1e-5)}
     order = np.argsort(slack, kind="stable")
@@ -170,7 +171,7 @@ def _polish(problem, theta: np.ndarray, qp: QPData, z: np.ndarray, lam: np.ndarr
         rhs = np.concatenate([-qp.q, qp.h[active]])
         candidate = np.linalg.lstsq(kkt, rhs, rcond=None)[0][:nz]
         residual = kkt_residual(problem, theta, candidate)
-        if residual < best_residual and cost(candidate) <= cost_ceiling:
+        if residual < best_residual and qp_cost(qp, candidate) <= cost_ceiling:
             best, best_residual = candidate, residual
     return best
 
