@@ -30,6 +30,20 @@ PD_TOL = 1e-12
 LAW_MERGE_TOL = 1e-9
 
 
+# --- the compiled dual active-set QP of services.explicit.dual_qp (the exploration's point solves) ---
+#: Largest violation of a row, relative to 1 + |h_i| + |a_i|·|z|, that the QP's solution may keep.
+DUAL_QP_FEASIBILITY = 1e-11
+#: Schur complement g_p below this times G_pp: row p depends linearly on the working set (an angle
+#: below ~1e-5 in the metric of H⁻¹). 1e-12 let near-dependent rows into W with multipliers of 1e11 on
+#: infeasible QPs of MPQP1 #11; a wrong call costs only a fallback, since the KKT check guards z.
+DUAL_QP_DEPENDENT = 1e-10
+#: ... and a_p + Σ r_j a_j below this times the size of its terms (max norms), in plain coordinates.
+DUAL_QP_COMBINATION = 1e-9
+#: A final multiplier below −this (relative to the largest gradient entry) fails the KKT check.
+DUAL_QP_MULTIPLIER = 1e-11
+#: Iterations of one solve: this many per row and variable; degenerate cycling ends there.
+DUAL_QP_ITERATIONS_PER_ROW = 5
+
 # --- the compiled facet LP of services.explicit.polytope (an active-set ascent per row) ---
 #: Iterations of one facet ascent: this many per row of the polytope, plus a constant.
 FACET_ASCENT_ITERATIONS_PER_ROW = 10

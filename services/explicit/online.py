@@ -146,11 +146,27 @@ class FeasibilityTest:
     def __call__(self, theta: np.ndarray) -> bool:
         if self.certainly_infeasible(theta):
             return False
-        p = self.problem
-        feasible, w = _feasibility_lp(p, theta)
+        feasible, w = _feasibility_lp(self.problem, theta)
         if w is not None:
-            # Kept only when wᵀA vanishes to rounding, since the bound holds for every z only then.
-            residual = np.abs(w @ p.A).max(initial=0.0)
-            if residual <= _CERTIFICATE_TOL * float(np.abs(w) @ np.abs(p.A).max(axis=1, initial=0.0)):
-                self._certificates = np.vstack([self._certificates, w])
+            self._remember(w)
         return feasible
+
+    def proves_infeasible(self, w: np.ndarray, theta: np.ndarray) -> bool:
+        """Whether w, a candidate Farkas certificate from elsewhere (the dual active-set method), proves
+        the QP infeasible at θ by the bound above."""
+        p = self.problem
+        if not self._valid(w):
+            return False
+        rhs = p.b + p.B @ theta
+        return bool(-(w @ rhs) / (w @ _row_scales(p, rhs)) > FEASIBILITY_TOL)
+
+    def _remember(self, w: np.ndarray) -> None:
+        if self._valid(w):
+            self._certificates = np.vstack([self._certificates, w])
+
+    def _valid(self, w: np.ndarray) -> bool:
+        """w ≥ 0 with wᵀA zero to rounding: the bound holds for every z only then."""
+        A = self.problem.A
+        residual = np.abs(w @ A).max(initial=0.0)
+        return bool(np.all(w >= 0) and w.any()
+                    and residual <= _CERTIFICATE_TOL * float(np.abs(w) @ np.abs(A).max(axis=1, initial=0.0)))

@@ -377,7 +377,7 @@ def _irredundant(A, beta, cut_tol, cap, max_iter):
 
 
 @numba.njit(cache=True)
-def _solve(M: np.ndarray, r: np.ndarray) -> tuple[bool, np.ndarray]:
+def solve_dense(M: np.ndarray, r: np.ndarray) -> tuple[bool, np.ndarray]:
     """M x = r by Gaussian elimination with partial pivoting; False when a pivot is negligible."""
     n = r.size
     M = M.copy()
@@ -438,7 +438,7 @@ def _newton_centre(A, beta, rows, on, y, iterations):
             for c in range(n):
                 K[c, n] = A[on, c]
                 K[n, c] = A[on, c]
-        ok, solution = _solve(K, rhs)
+        ok, solution = solve_dense(K, rhs)
         if not ok:
             return y
         decrease = 0.0

@@ -24,6 +24,7 @@ from . import polytope
 from ._lp import linprog
 from ._settings import FACET_STEP, MEMBERSHIP_TOL, RADIUS_TOL, SolverSettings
 from .active_set import ActiveSetAlgebra, ActiveSetLaw
+from .dual_qp import INFEASIBLE, OPTIMAL, DualActiveSetQP, DualResult
 from .errors import InfeasibleProblemError, InvalidProblemError, RegionLimitExceeded, TimeLimitExceeded
 from .law import ExplicitLaw
 from .online import PointSolver
@@ -107,7 +108,9 @@ class _Explorer:
         self.settings = settings
         self.progress = progress
         self.algebra = ActiveSetAlgebra(problem)
+        self.dual_qp = DualActiveSetQP(problem)
         self.point_solver = PointSolver(problem)
+        self.feasibility = self.point_solver.feasible
         P, p = problem.parameter_constraints()
         self.P, self.p, _ = polytope.normalise(P, p)
         self.regions: list[_Region] = []
@@ -239,10 +242,11 @@ class _Explorer:
         # while testing every region found so far grows with them (MPQP1 problems reach 10⁴–10⁵).
         for attempt in range(_PERTURB_TRIES):
             point = s if attempt == 0 else s + self.rng.uniform(-1, 1, s.size) * RADIUS_TOL * 10
-            z = self.point_solver(point)
+            z, active = self._solve_at(point)
             if z is None:
                 return _INFEASIBLE
-            active = self.algebra.identify(z, point)
+            if active is None:
+                active = self.algebra.identify(z, point)
             built = self._build(active, interior=point)
             if built is None:
                 built = self.region_of_active.get(active)
@@ -253,6 +257,28 @@ class _Explorer:
             if known is not None:
                 return known
         return None
+
+    def _settled(self, s: np.ndarray) -> DualResult | None:
+        """The dual active-set method's answer at s (~10 µs compiled) when it settles the QP: optimal,
+        or infeasible with a certificate that proves it; None otherwise."""
+        result = self.dual_qp(s)
+        if result.status == OPTIMAL:
+            return result
+        proven = result.status == INFEASIBLE and self.feasibility.proves_infeasible(result.certificate, s)
+        return result if proven else None
+
+    def _solve_at(self, s: np.ndarray) -> tuple[np.ndarray | None, tuple[int, ...] | None]:
+        """z*(s) and, where the dual method finds it strictly complementary, the optimal active set
+        (else None); (None, None) when the QP is infeasible at s. piqp (with its LP) is the fallback."""
+        result = self._settled(s)
+        if result is None:
+            return self.point_solver(s), None
+        return result.z, result.active
+
+    def _feasible(self, s: np.ndarray) -> bool:
+        """Whether the QP has a feasible z at s: the dual method's verdict, else an LP's."""
+        result = self._settled(s)
+        return self.feasibility(s) if result is None else result.status == OPTIMAL
 
     def _contains(self, number: int, s: np.ndarray, tol: float = MEMBERSHIP_TOL) -> bool:
         r = self.regions[number]
@@ -281,11 +307,11 @@ class _Explorer:
             neighbour = self._region_at(s, guess, opposite)
             # piqp may "solve" a QP that is infeasible by less than its tolerance, leaving no region
             # to identify: then the LP decides (an infeasible verdict was already LP-confirmed).
-            if neighbour == _INFEASIBLE or (neighbour is None and not self.point_solver.feasible(s)):
+            if neighbour == _INFEASIBLE or (neighbour is None and not self._feasible(s)):
                 # A facet point near a corner of the neighbour can step past the neighbour's far side
                 # and out of 𝓕 (MPQP1 #50: a sliver 7e-4 wide): the facet bounds 𝓕 only when the
                 # shortest step leaves 𝓕 too.
-                if step != _STEPS[-1] and self.point_solver.feasible(point + _STEPS[-1] * normal):
+                if step != _STEPS[-1] and self._feasible(point + _STEPS[-1] * normal):
                     continue
                 self.boundary.append((normal, float(region.b[row])))
                 return

@@ -1,0 +1,291 @@
+"""z*(θ) at one θ by a compiled dual active-set method (Goldfarb & Idnani, 1983): the exploration's QP.
+
+The QP of the mp-QP at θ is  min ½ zᵀHz + cᵀz  s.t.  A z ≤ h,  with c = f + Fθ and h = b + Bθ. The
+method works on its dual through G = A H⁻¹ Aᵀ, which the problem fixes once. From the unconstrained
+minimiser z₀ = −H⁻¹c, a working set W of linearly independent rows with multipliers λ_W ≥ 0 gives
+
+    z = z₀ − H⁻¹ A_Wᵀ λ_W,      A z − h = v − G_{:,W} λ_W,      v = A z₀ − h,
+
+so the constraint values move in m-space alone. The most violated row p joins W: its multiplier t
+grows, the others move by r = −G_WW⁻¹ G_Wp per unit of t, and the violation of p falls by the Schur
+complement g_p = G_pp + G_pWᵀ r per unit. A multiplier of W that reaches zero first leaves W (a partial
+step); otherwise p becomes tight and joins. Where g_p vanishes, a_p is a combination of the rows of W;
+if no multiplier then decreases, w = (1 on p, r on W) ≥ 0 has wᵀA = 0 and wᵀh < 0, a Farkas
+certificate that the QP is infeasible.
+
+The dual objective grows at every step, so W never repeats in exact arithmetic; in floating point an
+iteration limit and a final check of the KKT conditions guard the result, and anything the method does
+not settle is left to :class:`~services.explicit.online.PointSolver`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+import scipy.linalg
+
+from ._settings import (
+    ACTIVE_TOL,
+    DUAL_QP_COMBINATION,
+    DUAL_QP_DEPENDENT,
+    DUAL_QP_FEASIBILITY,
+    DUAL_QP_ITERATIONS_PER_ROW,
+    DUAL_QP_MULTIPLIER,
+)
+from .polytope import solve_dense
+from .problem import MPQP
+
+#: Statuses of :func:`_dual_active_set`.
+OPTIMAL, INFEASIBLE, UNSETTLED = 1, 0, -1
+#: Slack, relative to the row's scale, within which a row counts as a candidate active row: the
+#: threshold of :meth:`ActiveSetAlgebra.identify`, so that the active set read here is the one it reads.
+_CANDIDATE_SLACK = 1e3 * ACTIVE_TOL
+#: Multiplier, relative to the largest gradient entry, below which identify's NNLS support drops a row.
+_SUPPORT_MULTIPLIER = 1e-12
+
+
+@dataclass(frozen=True)
+class DualResult:
+    """One solve: ``status`` (OPTIMAL, INFEASIBLE or UNSETTLED); z* when OPTIMAL; ``active``, the
+    optimal active set when it is strictly complementary (else None, and the caller reads one off z);
+    ``certificate``, w ≥ 0 over the rows with wᵀA ≈ 0, when INFEASIBLE."""
+
+    status: int
+    z: np.ndarray | None
+    active: tuple[int, ...] | None
+    certificate: np.ndarray | None
+
+
+class DualActiveSetQP:
+    """The QP of one mp-QP at any θ, by the dual active-set method of the module docstring."""
+
+    def __init__(self, problem: MPQP) -> None:
+        self.problem = problem
+        chol = scipy.linalg.cho_factor(problem.H)
+        self._Hinv_A = np.ascontiguousarray(scipy.linalg.cho_solve(chol, problem.A.T))  # (nz, m)
+        self._G = np.ascontiguousarray(problem.A @ self._Hinv_A)
+        self._z0_f = -scipy.linalg.cho_solve(chol, problem.f)
+        self._z0_F = np.ascontiguousarray(-scipy.linalg.cho_solve(chol, problem.F))
+        self._A = np.ascontiguousarray(problem.A)
+        self._A_abs = np.abs(self._A)
+        self._B = np.ascontiguousarray(problem.B)
+        self._H = np.ascontiguousarray(problem.H)
+        self._F = np.ascontiguousarray(problem.F)
+        self._max_iter = DUAL_QP_ITERATIONS_PER_ROW * (problem.m + problem.nz) + 10
+
+    def __call__(self, theta: np.ndarray) -> DualResult:
+        p = self.problem
+        status, z, active, lam, k, certificate, strict = _dual_active_set(
+            self._G, self._Hinv_A, self._A, self._A_abs, p.b, self._B, self._H, p.f, self._F,
+            self._z0_f, self._z0_F, np.ascontiguousarray(theta, dtype=float), self._max_iter,
+            DUAL_QP_FEASIBILITY, DUAL_QP_DEPENDENT, DUAL_QP_COMBINATION, DUAL_QP_MULTIPLIER, _CANDIDATE_SLACK,
+            _SUPPORT_MULTIPLIER)
+        if status == OPTIMAL:
+            return DualResult(OPTIMAL, z, tuple(sorted(int(i) for i in active[:k])) if strict else None, None)
+        if status == INFEASIBLE:
+            return DualResult(INFEASIBLE, None, None, certificate)
+        return DualResult(UNSETTLED, None, None, None)
+
+
+@numba.njit(cache=True)
+def _cholesky_solve(G, W, k, rhs, L, out):
+    """out = G_WW⁻¹ rhs by a Cholesky factor L of G_WW (recomputed: k ≤ nz is small); False when G_WW
+    is not numerically positive definite."""
+    for i in range(k):
+        for j in range(i + 1):
+            acc = G[W[i], W[j]]
+            for s in range(j):
+                acc -= L[i, s] * L[j, s]
+            if i == j:
+                if acc <= 0.0:
+                    return False
+                L[i, i] = np.sqrt(acc)
+            else:
+                L[i, j] = acc / L[j, j]
+    for i in range(k):
+        acc = rhs[i]
+        for s in range(i):
+            acc -= L[i, s] * out[s]
+        out[i] = acc / L[i, i]
+    for i in range(k - 1, -1, -1):
+        acc = out[i]
+        for s in range(i + 1, k):
+            acc -= L[s, i] * out[s]
+        out[i] = acc / L[i, i]
+    return True
+
+
+@numba.njit(cache=True)
+def _rows_transposed(A, W, k):
+    """A_Wᵀ, the rows W[:k] of A as columns."""
+    out = np.empty((A.shape[1], k))
+    for j in range(k):
+        for c in range(A.shape[1]):
+            out[c, j] = A[W[j], c]
+    return out
+
+
+@numba.njit(cache=True)
+def _is_combination(A, p, W, k, r, tol):
+    """Whether a_p + Σ_j r_j a_{W[j]} vanishes, to ``tol`` times the largest sum of its terms' sizes."""
+    worst = 0.0
+    size = 0.0
+    for c in range(A.shape[1]):
+        acc = A[p, c]
+        magnitude = abs(A[p, c])
+        for j in range(k):
+            acc += r[j] * A[W[j], c]
+            magnitude += abs(r[j] * A[W[j], c])
+        worst = max(worst, abs(acc))
+        size = max(size, magnitude)
+    return worst <= tol * size
+
+
+@numba.njit(cache=True)
+def _dual_active_set(G, Hinv_A, A, A_abs, b, B, H, f, F, z0_f, z0_F, theta, max_iter, feas_tol, dep_tol,
+                     combination_tol, mult_tol, candidate_slack, support_multiplier):
+    """The method of the module docstring. Returns (status, z, W, λ_W, |W|, certificate, strict)."""
+    m, nz = A.shape
+    nt = theta.size
+    z0 = z0_f.copy()
+    for i in range(nz):
+        for j in range(nt):
+            z0[i] += z0_F[i, j] * theta[j]
+    h = b.copy()
+    for i in range(m):
+        for j in range(nt):
+            h[i] += B[i, j] * theta[j]
+    W = np.empty(nz, np.int64)
+    lam = np.zeros(nz)
+    in_w = np.zeros(m, np.bool_)
+    r = np.zeros(nz)
+    rhs = np.zeros(nz)
+    L = np.zeros((nz, nz))
+    certificate = np.zeros(m)
+    z = z0.copy()
+    k = 0
+    iterations = 0
+    while iterations < max_iter:
+        # The violations are measured afresh from z, on the scale of the final KKT check below.
+        p = -1
+        worst = feas_tol
+        viol_p = 0.0
+        for i in range(m):
+            if in_w[i]:
+                continue
+            value = -h[i]
+            size = 1.0 + abs(h[i])
+            for c in range(nz):
+                value += A[i, c] * z[c]
+                size += A_abs[i, c] * abs(z[c])
+            if value > worst * size:
+                worst = value / size
+                p = i
+                viol_p = value
+        if p < 0:
+            break
+        t_p = 0.0
+        joined = False
+        while not joined and iterations < max_iter:
+            iterations += 1
+            for j in range(k):
+                rhs[j] = -G[W[j], p]
+            if not _cholesky_solve(G, W, k, rhs, L, r):
+                return UNSETTLED, z0, W, lam, k, certificate, False
+            schur = G[p, p]
+            for j in range(k):
+                schur += G[p, W[j]] * r[j]
+            # nz rows of W span every row, and a_p = −A_Wᵀ r is solved in plain coordinates: G_WW is
+            # then as ill-conditioned as H and its r can be far off (MPQP1 #51). A small g_p is
+            # confirmed there as well, since the metric of H⁻¹ can make a row far from the span of W
+            # look dependent (MPQP1 #7, H from 3e-4 to 116).
+            dependent = k == nz
+            if dependent:
+                solved, r_plain = solve_dense(_rows_transposed(A, W, k), -A[p])
+                if not solved:
+                    return UNSETTLED, z0, W, lam, k, certificate, False
+                r[:k] = r_plain
+            elif schur <= dep_tol * G[p, p]:
+                dependent = _is_combination(A, p, W, k, r, combination_tol)
+            t1 = np.inf
+            q = -1
+            for j in range(k):
+                if r[j] < 0.0:
+                    ratio = lam[j] / -r[j]
+                    if ratio < t1:
+                        t1 = ratio
+                        q = j
+            if dependent and q < 0:
+                certificate[p] = 1.0
+                for j in range(k):
+                    certificate[W[j]] = r[j]
+                return INFEASIBLE, z0, W, lam, k, certificate, False
+            t2 = np.inf if dependent else viol_p / schur
+            t = min(t1, t2)
+            if t > 0.0:
+                # z moves by −t H⁻¹(a_p + A_Wᵀ r); the violation of p falls by t g_p.
+                for c in range(nz):
+                    change = Hinv_A[c, p]
+                    for j in range(k):
+                        change += Hinv_A[c, W[j]] * r[j]
+                    z[c] -= t * change
+                for j in range(k):
+                    lam[j] += t * r[j]
+                t_p += t
+                viol_p -= t * schur
+            if t2 <= t1:
+                W[k] = p
+                lam[k] = t_p
+                in_w[p] = True
+                k += 1
+                joined = True
+            else:
+                in_w[W[q]] = False
+                for j in range(q, k - 1):
+                    W[j] = W[j + 1]
+                    lam[j] = lam[j + 1]
+                k -= 1
+    else:
+        return UNSETTLED, z0, W, lam, k, certificate, False
+    # W tight exactly: λ_W from G_WW λ_W = v_W, which also clears the drift of the updates.
+    for j in range(k):
+        acc = -h[W[j]]
+        for c in range(nz):
+            acc += A[W[j], c] * z0[c]
+        rhs[j] = acc
+    if not _cholesky_solve(G, W, k, rhs, L, lam):
+        return UNSETTLED, z0, W, lam, k, certificate, False
+    z[:] = z0
+    for j in range(k):
+        for c in range(nz):
+            z[c] -= Hinv_A[c, W[j]] * lam[j]
+    # KKT check on the final z: primal feasibility of every row and λ_W ≥ 0.
+    strict = True
+    gradient_big = 1.0
+    for c in range(nz):
+        g = f[c]
+        for e in range(nz):
+            g += H[c, e] * z[e]
+        for e in range(nt):
+            g += F[c, e] * theta[e]
+        gradient_big = max(gradient_big, abs(g))
+    for j in range(k):
+        if lam[j] < -mult_tol * gradient_big:
+            return UNSETTLED, z0, W, lam, k, certificate, False
+        if lam[j] <= support_multiplier * gradient_big:
+            strict = False
+    for i in range(m):
+        value = 0.0
+        size = 0.0
+        for c in range(nz):
+            value += A[i, c] * z[c]
+            size += A_abs[i, c] * abs(z[c])
+        slack = h[i] - value
+        row_scale = 1.0 + abs(h[i]) + size
+        if slack < -feas_tol * row_scale:
+            return UNSETTLED, z0, W, lam, k, certificate, False
+        if not in_w[i] and slack <= candidate_slack * row_scale:
+            strict = False
+    return OPTIMAL, z, W, lam, k, certificate, strict
