@@ -10,6 +10,9 @@ SAFE_AFTER_PERIODS = 2
 #: the period as missed. Long enough for a loaded machine, short enough that a dead runtime is noticed
 #: within SAFE_AFTER_PERIODS of these.
 LOCKSTEP_COMMAND_TIMEOUT_S = 5.0
+#: Lockstep in the command callback: the main thread looks at the clock at least this often (s), for a
+#: command timeout or a stop signal; the runtime's token going wakes it at once.
+CLOCK_POLL_S = 0.05
 #: At start, how long the emulator waits for the runtime's liveliness token (s).
 START_TIMEOUT_S = 60.0
 #: After the runtime's token is seen, time for the subscriptions of the other peers (the logger) to

@@ -8,7 +8,12 @@ loop. The ordering is services.control.simulation.run_scenario's, so a lockstep 
 an offline run of the same controller.
 
 - **lockstep**: the period waits for the command answering measurement k (up to a timeout), so the
-  run is deterministic and goes as fast as the loop allows;
+  run is deterministic and goes as fast as the loop allows. With the callback handler the period runs
+  in the command's callback itself: apply the command, step the drive, publish measurement k+1 and
+  the truth of period k, with no hand-off to another thread (each costs a thread wake-up, tens of µs).
+  The main thread only watches the clock: a period whose command does not come within the timeout
+  (or at once when the runtime's token goes) it runs itself without one. A lock lets one of the two
+  threads at a time touch the drive and the counters;
 - **realtime**: periods start on a wall-clock grid of T_s; the command must arrive within one period
   of the measurement, or the period is a deadline miss and the previous command is held. A period the
   emulator itself starts late (its physics or the OS) is an overrun, counted apart.
@@ -41,8 +46,10 @@ from services.bus import (
     encode,
     liveliness_key,
 )
+from services.control.base import SpeedSample
 from services.emulator._settings import (
     CHANNEL_CAPACITY,
+    CLOCK_POLL_S,
     LOCKSTEP_COMMAND_TIMEOUT_S,
     NODE_NAME,
     OVERRUN_FRACTION,
@@ -112,6 +119,14 @@ class EmulatorNode:
         self.report = report
         self._commands: queue.SimpleQueue = queue.SimpleQueue()
         self._runtime_alive = threading.Event()
+        # lockstep in the command callback (module docstring): the lock guards the drive and the
+        # counters; the main thread waits on _wake for a timeout or the runtime's token going
+        self._in_callback = options.mode == "lockstep" and options.handler == "callback"
+        self._lock = threading.Lock()
+        self._wake = threading.Event()
+        self._accepting = False  # a measurement is out and its period not yet run
+        self._periods: int | None = None  # periods of the run, None: until stopped
+        self._held = 0.0
         self._status_seq = 0
         self._loop_started = 0.0
         self._usage_at_start = (0.0, 0)  # process_usage() when the loop started
@@ -145,14 +160,22 @@ class EmulatorNode:
         except DecodeError:
             self.counts["undecodable"] += 1
             return
-        self._commands.put((received, command))
+        if not self._in_callback:
+            self._commands.put((received, command))
+            return
+        with self._lock:
+            if self._accepting and self._answers(self.period, received, command):
+                self._lockstep_period(command)
 
     def _on_token(self, sample: zenoh.Sample) -> None:
         if sample.kind == zenoh.SampleKind.PUT:
             self._runtime_alive.set()
         else:
             self._runtime_alive.clear()
-            self._commands.put(_TOKEN_GONE)
+            if self._in_callback:
+                self._wake.set()
+            else:
+                self._commands.put(_TOKEN_GONE)
 
     # ----------------------------------------------------------------- one period
     def _await_command(self, k: int, deadline: float) -> Command | None:
@@ -211,6 +234,68 @@ class EmulatorNode:
         else:
             self.counts["duplicates"] += 1  # cannot answer a measurement not yet sent: not ours
         return False
+
+    def _publish_measurement(self, k: int, sample: SpeedSample) -> None:
+        """Publish measurement k of ``sample``; the round trip is timed from here."""
+        data = encode(
+            Measurement(
+                seq=k,
+                t=sample.t,
+                theta_e=sample.theta_e,
+                omega_m=sample.omega_m,
+                i_dq=(sample.i_d, sample.i_q),
+            )
+        )
+        self._published_at = time.perf_counter_ns()
+        self._measurement_pub.put(data)
+
+    def _lockstep_period(self, command: Command | None) -> None:
+        """Run the awaited period k with ``command`` (None: none came), then publish what follows it.
+
+        Measurement k+1 goes out before the truth of period k, whose encoding then overlaps the
+        runtime's work. The caller holds the lock.
+        """
+        started = time.perf_counter_ns()
+        self._held = self._choose_command(command, self._held)
+        sample, batch = self.drive.step(self._held)
+        done = time.perf_counter_ns()
+        self._wait_ns += started - self._published_at
+        self._physics_ns += done - started
+        k = self.period + 1
+        self.period = k
+        if k == self._periods:
+            self._accepting = False
+            self._wake.set()
+        else:
+            self._publish_measurement(k, sample)
+        if self.options.truth:
+            self._truth_pub.put(encode(truth_message(k - 1, batch)))
+        if k % self.options.status_every == 0:
+            self._publish_status()
+
+    def _run_lockstep_in_callback(self, stop: threading.Event) -> None:
+        """Publish measurement 0, then keep the clock while the command callbacks run the periods."""
+        command_timeout, T_s = self.options.command_timeout, self.drive.T_s
+        if self._periods == 0:
+            return
+        with self._lock:
+            self._publish_measurement(0, self.drive.sample)
+            self._accepting = True
+        while not stop.is_set():
+            # cleared before the state is read, so a token lost from here on still wakes the wait
+            self._wake.clear()
+            with self._lock:
+                if not self._accepting:
+                    return
+                # without a runtime the drive moves at about its own pace (safe state) until one is back
+                timeout = command_timeout if self._runtime_alive.is_set() else T_s
+                remaining = self._published_at * 1e-9 + timeout - time.perf_counter()
+                if remaining <= 0:
+                    self._lockstep_period(None)
+                    continue
+            self._wake.wait(min(remaining, CLOCK_POLL_S))
+        with self._lock:
+            self._accepting = False
 
     def _enter_safe(self, reason: str) -> None:
         if self.state != "safe":
@@ -338,10 +423,18 @@ class EmulatorNode:
         )
         self._usage_at_start = process_usage()
         started = self._loop_started = time.perf_counter()
+        if self._in_callback:
+            self._periods = n
+            self._run_lockstep_in_callback(stop)
+            elapsed = time.perf_counter() - started
+            # no callback runs a period any more (_accepting is off), and _finish must not hold the
+            # lock: undeclaring the subscriber waits for a callback that may be waiting for it
+            reason = "duration reached" if n is not None and self.period >= n else "stopped by signal"
+            return self._finish(reason, elapsed)
         tick = started
         sample = self.drive.sample
         held = 0.0
-        measurement_pub, truth_pub = self._measurement_pub.put, self._truth_pub.put
+        truth_pub = self._truth_pub.put
         await_command, step = self._await_command, self.drive.step
         realtime = o.mode == "realtime"
         truth = None  # the last period's batch, published once the next measurement is out
@@ -350,17 +443,8 @@ class EmulatorNode:
             self.period = k
             if realtime:
                 tick = self._pace(tick, T_s)
-            data = encode(
-                Measurement(
-                    seq=k,
-                    t=sample.t,
-                    theta_e=sample.theta_e,
-                    omega_m=sample.omega_m,
-                    i_dq=(sample.i_d, sample.i_q),
-                )
-            )
-            self._published_at = published = time.perf_counter_ns()
-            measurement_pub(data)
+            self._publish_measurement(k, sample)
+            published = self._published_at
             if truth is not None:
                 # lockstep: while the runtime computes, off the loop's critical path
                 truth_pub(encode(truth_message(k - 1, truth)))

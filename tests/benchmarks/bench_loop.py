@@ -2,6 +2,7 @@
 
     .venv/bin/python -m tests.benchmarks.bench_loop            # lockstep 5 s, realtime 60 s per variant
     .venv/bin/python -m tests.benchmarks.bench_loop --quick    # lockstep 0.5 s, realtime 2 s per variant
+    .venv/bin/python -m tests.benchmarks.bench_loop --quick --lockstep-only   # no realtime runs
 
 - **lockstep**: closed-loop periods per second of wall clock, emulator and runtime in two processes
   (target ≥ 5000/s), with and without the truth channel, over Zenoh's low-latency transport, without
@@ -274,8 +275,8 @@ def _realtime(
     }
 
 
-def main(quick: bool = False) -> dict:
-    """Run every measurement, print a table, return the numbers."""
+def main(quick: bool = False, lockstep_only: bool = False) -> dict:
+    """Run every measurement (lockstep alone with ``lockstep_only``), print a table, return the numbers."""
     lockstep_s, realtime_s = LOCKSTEP_S[quick], REALTIME_S[quick]
     with tempfile.TemporaryDirectory(prefix="bench-loop-") as tmp:
         scratch = pathlib.Path(tmp)
@@ -292,7 +293,9 @@ def main(quick: bool = False) -> dict:
             folder = scratch / f"lockstep-{index}"
             results["lockstep"][name] = _lockstep(folder, store, controller, lockstep_s, variant)
             print(f"lockstep {name}: {json.dumps(results['lockstep'][name])}", flush=True)
-        variants = {k: v for k, v in VARIANTS.items() if not quick or k in QUICK_VARIANTS}
+        variants = {
+            k: v for k, v in VARIANTS.items() if not lockstep_only and (not quick or k in QUICK_VARIANTS)
+        }
         for index, (name, (emulator_args, runtime_args, env)) in enumerate(variants.items()):
             results["realtime"][name] = _realtime(
                 scratch / f"realtime-{index}", store, controller, realtime_s, emulator_args, runtime_args, env
@@ -303,17 +306,19 @@ def main(quick: bool = False) -> dict:
     rt = results["realtime"]
     results["targets"] = {
         "lockstep_rate": {"target": TARGET_LOCKSTEP_RATE, "best": best, "met": best >= TARGET_LOCKSTEP_RATE},
-        "realtime_missed_fraction": {
+    }
+    if rt:
+        results["targets"]["realtime_missed_fraction"] = {
             "target": TARGET_MISS_FRACTION,
             "best": min(v["missed_fraction"] for v in rt.values()),
-        },
-        "realtime_p99_s": {
+        }
+        results["targets"]["realtime_p99_s"] = {
             "target": TARGET_P99_S,
             "best": min(v["latency_p99_s"] or float("inf") for v in rt.values()),
-        },
-    }
-    for key in ("realtime_missed_fraction", "realtime_p99_s"):
-        results["targets"][key]["met"] = results["targets"][key]["best"] <= results["targets"][key]["target"]
+        }
+        for key in ("realtime_missed_fraction", "realtime_p99_s"):
+            target = results["targets"][key]
+            target["met"] = target["best"] <= target["target"]
     _print_table(results)
     return results
 
@@ -374,4 +379,6 @@ def _print_table(results: dict) -> None:
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="short runs: a smoke test")
-    main(quick=parser.parse_args().quick)
+    parser.add_argument("--lockstep-only", action="store_true", help="skip the realtime runs")
+    args = parser.parse_args()
+    main(quick=args.quick, lockstep_only=args.lockstep_only)

@@ -31,3 +31,46 @@ def test_lockstep_without_runtime_gives_up_with_a_safe_status(loop: Loop) -> Non
     )
     states = [s.state for s in loop.watch.status_of("emulator")]
     assert "safe" in states and states[-1] == "stopped"
+
+
+#: Commands the lockstep loop exchanges before the runtime is killed, and after it is back.
+WARM_UP_COMMANDS = 200
+#: Bound of the waits for a state change (s).
+STATE_TIMEOUT_S = 30.0
+
+
+def test_lockstep_runtime_killed_goes_safe_and_resumes_on_restart(loop: Loop, loop_store) -> None:
+    # Lockstep runs each period in the command callback: without commands, the main thread must
+    # still notice the token going, drive the safe state on its own, and hand back to the callbacks.
+    _, labels = loop_store
+    loop.runtime(labels[0], name="runtime-1")
+    loop.emulator("--mode", "lockstep")
+    wait_until(lambda: len(loop.watch.commands) >= WARM_UP_COMMANDS, STATE_TIMEOUT_S, "the loop to run")
+    loop.children.kill("runtime-1")
+
+    def state_is(state: str) -> bool:
+        status = loop.watch.last_status("emulator")
+        return status is not None and status.state == state
+
+    wait_until(lambda: state_is("safe"), STATE_TIMEOUT_S, "the emulator's safe state")
+    safe = loop.watch.last_status("emulator")
+    assert safe.reason == "runtime liveliness token gone", safe.reason
+    assert 0 <= safe.counters["safe_since_period"] - safe.counters["last_command_period"] <= 2, safe
+
+    commands_before = len(loop.watch.commands)
+    loop.runtime(labels[0], name="runtime-2")
+    wait_until(lambda: state_is("ok"), STATE_TIMEOUT_S, "the loop to resume")
+    wait_until(
+        lambda: len(loop.watch.commands) >= commands_before + WARM_UP_COMMANDS,
+        STATE_TIMEOUT_S,
+        "commands from the restarted runtime",
+    )
+    assert loop.children.stop("emulator") == 0
+    summary = json.loads(loop.children.output("emulator").split("emulator: done ", 1)[1].splitlines()[0])
+    assert summary["reason"] == "stopped by signal"
+    assert summary["safe_entries"] == 1 and summary["safe_periods"] > 0
+    with loop.watch.lock:
+        answered = [c.measurement_seq for c in loop.watch.commands[commands_before:]]
+        seqs = [m.seq for m in loop.watch.measurements]
+    assert answered == sorted(answered) and answered[0] > safe.counters["period"]  # the new runtime's
+    assert seqs == list(range(len(seqs)))  # one measurement per period, through the safe state too
