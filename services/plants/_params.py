@@ -26,6 +26,9 @@ CURRENT_STEPS_PER_SPEED_STEP = 10
 #: currents and 3e-6 rad/s on the speed (tests/plants/test_integrator.py), far below the sensor noise
 #: and the encoder quantum.
 RK4_SUBSTEPS = 2
+#: Relative margin on |u|² below which the compiled SV-PWM limit leaves a vector alone without computing
+#: |u| the way Python's math.hypot does: far above the few ulps of error of either norm.
+HYPOT_MARGIN = 1e-12
 #: Bandwidth of the d-q PI current loops (Hz), tuned by pole-zero cancellation, paper A Section V.
 CURRENT_BANDWIDTH_HZ = 1000.0
 #: Incremental encoder resolution (counts per mechanical revolution), paper A Section V.

@@ -1,10 +1,38 @@
-"""The drive's sensors: incremental encoder, FOAW speed estimator, phase-current sensors."""
+"""The drive's sensors: incremental encoder, FOAW speed estimator, phase-current sensors.
+
+What the drive samples every current-loop period (encoder count and angle, measured currents) is
+compiled by numba, for the drive's compiled current-loop steps (services.plants._drive); the classes'
+methods run the same functions. So is FOAW's window search, up to n_max steps once per speed period.
+"""
 
 from __future__ import annotations
 
 import math
 
+import numba
+import numpy as np
+
 TWO_PI = 2.0 * math.pi
+
+
+@numba.njit(cache=True)
+def encoder_count(per_rad: float, theta_m: float) -> int:
+    """Accumulated count at the true mechanical angle θ_m (rad), ``per_rad`` counts per radian."""
+    return math.floor(theta_m * per_rad)
+
+
+@numba.njit(cache=True)
+def encoder_theta_e(p: int, counts_per_rev: int, quantum: float, count: int) -> float:
+    """Electrical angle θ_e = p θ_m (rad) of a count, wrapped to [0, 2π)."""
+    return (p * count % counts_per_rev) * quantum
+
+
+@numba.njit(cache=True)
+def measure_currents(
+    g_a: float, offset_a: float, g_b: float, offset_b: float, i_a: float, i_b: float, n_a: float, n_b: float
+) -> tuple[float, float]:
+    """Measured (i_a, i_b) (A): gains g_x = 1 + gain error, offsets (A), noise samples n_a, n_b (A)."""
+    return g_a * i_a + offset_a + n_a, g_b * i_b + offset_b + n_b
 
 
 class Encoder:
@@ -24,7 +52,7 @@ class Encoder:
 
     def count(self, theta_m: float) -> int:
         """Accumulated count (unbounded, signed) at the true mechanical angle θ_m (rad)."""
-        return math.floor(theta_m * self._per_rad)
+        return encoder_count(self._per_rad, theta_m)
 
     def theta_m(self, count: int) -> float:
         """Mechanical angle (rad) of a count."""
@@ -32,7 +60,35 @@ class Encoder:
 
     def theta_e(self, count: int) -> float:
         """Electrical angle θ_e = p θ_m (rad) of a count, wrapped to [0, 2π)."""
-        return (self.p * count % self.counts_per_rev) * self.quantum
+        return encoder_theta_e(self.p, self.counts_per_rev, self.quantum, count)
+
+
+@numba.njit(cache=True)
+def foaw_update(hist: np.ndarray, y: float, d: float, T: float) -> tuple[int, float]:
+    """:meth:`FOAW.update` on the positions ``hist`` (newest first, shifted in place): (n, estimate)."""
+    for i in range(hist.size - 1, 0, -1):
+        hist[i] = hist[i - 1]
+    hist[0] = y
+    # The band test of window n is a bound on its slope s_n = (y − y_n)/n per sample:
+    # (y − y_j − d)/j ≤ s_n ≤ (y − y_j + d)/j for every j < n. Carrying the tightest bounds as n
+    # grows makes the search O(n_max) instead of O(n_max²).
+    lower = -math.inf
+    upper = math.inf
+    n_ok = 1
+    for n in range(2, hist.size):
+        j = n - 1
+        rise = y - hist[j]
+        bound = (rise - d) / j
+        if bound > lower:
+            lower = bound
+        bound = (rise + d) / j
+        if bound < upper:
+            upper = bound
+        slope = (y - hist[n]) / n
+        if slope < lower or slope > upper:
+            break
+        n_ok = n
+    return n_ok, (y - hist[n_ok]) / (n_ok * T)
 
 
 class FOAW:
@@ -60,12 +116,12 @@ class FOAW:
         self.T = T
         self.n_max = n_max
         self.d = d
-        self._y: list[float] = []
+        self._y = np.empty(0)  # positions y_k, y_{k−1}, …, y_{k−n_max}
         self._n = 1
 
     def reset(self, y0: float) -> None:
         """Start from rest at position y0: the history is y0 over the whole window."""
-        self._y = [y0] * (self.n_max + 1)
+        self._y = np.full(self.n_max + 1, float(y0))
         self._n = 1
 
     @property
@@ -75,32 +131,8 @@ class FOAW:
 
     def update(self, y: float) -> float:
         """Take the newest position y and return the velocity estimate (units of y per second)."""
-        hist = self._y
-        hist.pop()
-        hist.insert(0, y)
-        d = self.d
-        # The band test of window n is a bound on its slope s_n = (y − y_n)/n per sample:
-        # (y − y_j − d)/j ≤ s_n ≤ (y − y_j + d)/j for every j < n. Carrying the tightest bounds as n
-        # grows makes the search O(n_max) instead of O(n_max²).
-        # (Comparisons rather than max()/min(): this loop runs up to n_max times per period.)
-        lower = -math.inf
-        upper = math.inf
-        n_ok = 1
-        for n in range(2, self.n_max + 1):
-            j = n - 1
-            rise = y - hist[j]
-            bound = (rise - d) / j
-            if bound > lower:
-                lower = bound
-            bound = (rise + d) / j
-            if bound < upper:
-                upper = bound
-            slope = (y - hist[n]) / n
-            if slope < lower or slope > upper:
-                break
-            n_ok = n
-        self._n = n_ok
-        return (y - hist[n_ok]) / (n_ok * self.T)
+        self._n, estimate = foaw_update(self._y, y, self.d, self.T)
+        return estimate
 
 
 class CurrentSensors:
@@ -119,4 +151,4 @@ class CurrentSensors:
 
     def measure(self, i_a: float, i_b: float, n_a: float, n_b: float) -> tuple[float, float]:
         """Measured (i_a, i_b) (A) from the true ones and the noise samples n_a, n_b (A)."""
-        return self.g_a * i_a + self.offset_a + n_a, self.g_b * i_b + self.offset_b + n_b
+        return measure_currents(self.g_a, self.offset_a, self.g_b, self.offset_b, i_a, i_b, n_a, n_b)

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -11,6 +14,7 @@ import pytest
 from services.control.pi import PISpeedController
 from services.control.simulation import run_scenario
 from services.plants import DriveConfig, LoadProfile, PMSMDrive, RippleConfig
+from services.runtime.process import REPO_ROOT
 
 SPEED_RPM = 1200.0
 P = 5
@@ -111,3 +115,34 @@ def test_measured_speed_follows_the_true_speed() -> None:
     true_end = out.truth_omega_m[-1]
     assert true_end == pytest.approx(1000.0 * 2 * math.pi / 60, rel=5e-3)
     assert out.omega_m[-1] == pytest.approx(true_end, rel=5e-3)
+
+
+#: Periods of hard references (steps of ±8 A, which saturate the voltage) under a load that comes and
+#: goes, then the current loop alone on random inputs (most of them clipped), printed as bit patterns.
+_BITS_SCRIPT = """
+import numpy as np
+from services.plants import CurrentLoop, LoadProfile, PMSMDrive
+drive = PMSMDrive(seed=5, load=LoadProfile(0.05, 0.01, 0.03))
+for k in range(120):
+    sample, truth = drive.step(8.0 if k % 40 < 20 else -8.0)
+    print(truth.t.tobytes().hex(), truth.i_abc.tobytes().hex(), truth.omega_m.tobytes().hex(),
+          truth.tau_m.tobytes().hex(), sample.omega_m.hex(), sample.i_q.hex())
+loop = CurrentLoop(0.5, 1e-3, 1.2e-3, 0.01, 24.0, 50e-6, 1000.0)
+inputs = np.random.default_rng(1).uniform(-1.0, 1.0, (3000, 6)) * [5.0, 5.0, 5.0, 5.0, 7.0, 3000.0]
+print(np.array([loop.update(*map(float, row)) for row in inputs]).tobytes().hex(), loop.I_q.hex())
+"""
+
+
+def test_compiled_drive_computes_what_its_python_source_does() -> None:
+    # numba changes the speed of the current-loop steps (services.plants._drive), not one bit of them
+    def bits(disable_jit: str) -> str:
+        env = {**os.environ, "PYTHONPATH": str(REPO_ROOT), "NUMBA_DISABLE_JIT": disable_jit}
+        done = subprocess.run(
+            [sys.executable, "-c", _BITS_SCRIPT], cwd=REPO_ROOT, env=env, capture_output=True, text=True,
+            timeout=300,
+        )
+        assert done.returncode == 0, done.stderr[-2000:]
+        return done.stdout
+
+    compiled = bits("0")
+    assert compiled == bits("1") and len(compiled.splitlines()) == 121
