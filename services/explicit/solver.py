@@ -235,11 +235,9 @@ class _Explorer:
                     built = self._build(guess, interior=s, law=law)
                     if built is not None and self._contains(built, s):
                         return built
-        for candidate in self._regions_of_plane.get(plane, ()):
-            if self._contains(candidate, s):
-                return candidate
-        # The point solve and the look-up of its active set cost the same at any number of regions,
-        # while testing every region found so far grows with them (MPQP1 problems reach 10⁴–10⁵).
+        # The point solve (~10 µs compiled) and the look-up of its active set cost the same at any
+        # number of regions, while testing the regions on the facet's hyperplane, or every region found
+        # so far, grows with them (MPQP1 #7: ~15 regions per hyperplane; problems reach 10⁴–10⁵ regions).
         for attempt in range(_PERTURB_TRIES):
             point = s if attempt == 0 else s + self.rng.uniform(-1, 1, s.size) * RADIUS_TOL * 10
             z, active = self._solve_at(point)
@@ -247,11 +245,15 @@ class _Explorer:
                 return _INFEASIBLE
             if active is None:
                 active = self.algebra.identify(z, point)
-            built = self._build(active, interior=point)
+            built = self.region_of_active.get(active)
             if built is None:
-                built = self.region_of_active.get(active)
+                built = self._build(active, interior=point)
             if built is not None and self._contains(built, s, tol=1e3 * RADIUS_TOL):
                 return built
+            if attempt == 0:
+                for candidate in self._regions_of_plane.get(plane, ()):
+                    if self._contains(candidate, s):
+                        return candidate
             known = self._locate(s) if attempt == 0 else None
             known = known if known is not None else self._locate(s, tol=1e3 * RADIUS_TOL)
             if known is not None:
