@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 import scipy.linalg
 import scipy.optimize
@@ -68,34 +69,15 @@ class ActiveSetAlgebra:
     def law(self, active: tuple[int, ...]) -> ActiveSetLaw:
         """Optimiser, multipliers and region inequalities of ``active`` (which must satisfy LICQ)."""
         p = self.problem
-        idx = list(active)
+        idx = np.array(active, dtype=np.int64)
         mask = np.ones(p.m, dtype=bool)
         mask[idx] = False
         inactive = np.flatnonzero(mask)
-        # With S = A H⁻¹ A_𝒜ᵀ, the primal rows are A_𝒩 K − B_𝒩 = −(A H⁻¹ F)_𝒩 − S_𝒩 L − B_𝒩, and alike for k.
-        if idx:
-            S = self._A_Hinv_A[:, idx]
-            M = S[idx]
-            Ll = -np.linalg.solve(M, np.column_stack([p.B[idx] + self._A_Hinv_F[idx],
-                                                      p.b[idx] + self._A_Hinv_f[idx]]))
-            L, l = Ll[:, :-1], Ll[:, -1]
-            K = -self.Hinv_F - self.Hinv_A[:, idx] @ L
-            k = -self.Hinv_f - self.Hinv_A[:, idx] @ l
-            S_n = S[inactive]
-            primal_A = -self._A_Hinv_F[inactive] - S_n @ L - p.B[inactive]
-            primal_b = p.b[inactive] + self._A_Hinv_f[inactive] + S_n @ l
-        else:
-            L = np.zeros((0, p.ntheta))
-            l = np.zeros(0)
-            K = -self.Hinv_F
-            k = -self.Hinv_f
-            primal_A = -self._A_Hinv_F - p.B
-            primal_b = p.b + self._A_Hinv_f
-        rows_A = np.vstack([primal_A, -L])
-        rows_b = np.concatenate([primal_b, l])
-        row_kind = np.concatenate([np.zeros(inactive.size, dtype=int), np.ones(len(idx), dtype=int)])
-        row_index = np.concatenate([inactive, np.array(idx, dtype=int)])
-        return ActiveSetLaw(tuple(idx), K, k, L, l, rows_A, rows_b, row_kind, row_index)
+        K, k, L, l, rows_A, rows_b = _law_arrays(idx, inactive, self.Hinv_F, self.Hinv_f, self.Hinv_A,
+                                                 self._A_Hinv_A, self._A_Hinv_F, self._A_Hinv_f, p.B, p.b)
+        row_kind = np.concatenate([np.zeros(inactive.size, dtype=int), np.ones(idx.size, dtype=int)])
+        row_index = np.concatenate([inactive, idx])
+        return ActiveSetLaw(tuple(active), K, k, L, l, rows_A, rows_b, row_kind, row_index)
 
     def value_function(self, law: ActiveSetLaw) -> tuple[np.ndarray, np.ndarray, float]:
         """(Q_v, q_v, c_v) of J*(θ) = ½ θᵀ Q_v θ + q_vᵀ θ + c_v on the region of ``law``."""
@@ -129,3 +111,52 @@ class ActiveSetAlgebra:
             active = tuple(a for j, a in enumerate(active) if j != int(np.argmin(weights)))
         return active
 
+
+
+@numba.njit(cache=True)
+def _law_arrays(idx, inactive, Hinv_F, Hinv_f, Hinv_A, A_Hinv_A, A_Hinv_F, A_Hinv_f, B, b):
+    """(K, k, L, l, rows_A, rows_b) of the module docstring for the active rows ``idx``, compiled: the
+    exploration builds one law per region and per failed guess, and numpy's calls on these small
+    matrices cost several times their arithmetic. With S = A H⁻¹ A_𝒜ᵀ the primal rows are
+    A_𝒩 K − B_𝒩 = −(A H⁻¹ F)_𝒩 − S_𝒩 L − B_𝒩 and b_𝒩 + (A H⁻¹ f)_𝒩 + S_𝒩 l."""
+    na, nt, nz = idx.size, B.shape[1], Hinv_F.shape[0]
+    L = np.zeros((na, nt))
+    l = np.zeros(na)
+    if na:
+        M = np.empty((na, na))
+        R = np.empty((na, nt + 1))
+        for i in range(na):
+            for j in range(na):
+                M[i, j] = A_Hinv_A[idx[i], idx[j]]
+            for j in range(nt):
+                R[i, j] = B[idx[i], j] + A_Hinv_F[idx[i], j]
+            R[i, nt] = b[idx[i]] + A_Hinv_f[idx[i]]
+        X = np.linalg.solve(M, R)
+        L[:, :] = -X[:, :nt]
+        l[:] = -X[:, nt]
+    K = -Hinv_F.copy()
+    k = -Hinv_f.copy()
+    for c in range(nz):
+        for i in range(na):
+            weight = Hinv_A[c, idx[i]]
+            for j in range(nt):
+                K[c, j] -= weight * L[i, j]
+            k[c] -= weight * l[i]
+    rows_A = np.empty((inactive.size + na, nt))
+    rows_b = np.empty(inactive.size + na)
+    for r in range(inactive.size):
+        row = inactive[r]
+        for j in range(nt):
+            acc = -A_Hinv_F[row, j] - B[row, j]
+            for i in range(na):
+                acc -= A_Hinv_A[row, idx[i]] * L[i, j]
+            rows_A[r, j] = acc
+        acc = b[row] + A_Hinv_f[row]
+        for i in range(na):
+            acc += A_Hinv_A[row, idx[i]] * l[i]
+        rows_b[r] = acc
+    for i in range(na):
+        for j in range(nt):
+            rows_A[inactive.size + i, j] = -L[i, j]
+        rows_b[inactive.size + i] = l[i]
+    return K, k, L, l, rows_A, rows_b

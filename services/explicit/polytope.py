@@ -162,6 +162,20 @@ def analytic_center(A: np.ndarray, b: np.ndarray, start: np.ndarray, iterations:
 
 
 # -- compiled kernels ------------------------------------------------------------------------------
+
+
+@numba.njit(cache=True)
+def max_violation(A: np.ndarray, b: np.ndarray, theta: np.ndarray) -> float:
+    """max_i (a_iᵀθ − b_i): ≤ 0 inside {θ : Aθ ≤ b}. Compiled, since the exploration asks it ~30 times
+    per region, where numpy's three calls cost 5x more than the arithmetic."""
+    worst = -np.inf
+    for i in range(b.size):
+        acc = -b[i]
+        for j in range(theta.size):
+            acc += A[i, j] * theta[j]
+        worst = max(worst, acc)
+    return worst
+
 # Every polytope here is shifted so that its interior point is the origin: {y : A y ≤ β}, β > 0.
 
 

@@ -153,7 +153,7 @@ class _Explorer:
         return int(inside[0]) if inside.size else None
 
     def _in_parameter_set(self, s: np.ndarray) -> bool:
-        return float((self.P @ s - self.p).max()) <= MEMBERSHIP_TOL
+        return polytope.max_violation(self.P, self.p, s) <= MEMBERSHIP_TOL
 
     # -- regions ------------------------------------------------------------------------------
     def _build(self, active: tuple[int, ...], interior: np.ndarray | None = None,
@@ -284,8 +284,7 @@ class _Explorer:
 
     def _contains(self, number: int, s: np.ndarray, tol: float = MEMBERSHIP_TOL) -> bool:
         r = self.regions[number]
-        # One reduction instead of a comparison and np.all: this runs ~30 times per region.
-        return float((r.A @ s - r.b).max()) <= tol
+        return polytope.max_violation(r.A, r.b, s) <= tol
 
     # -- exploration --------------------------------------------------------------------------
     def _cross(self, number: int, row: int) -> None:
