@@ -22,6 +22,11 @@ LOOPBACK = "127.0.0.1"
 #: Environment variables that override the defaults (the command-line options override them in turn).
 ENV_CONFIG = "EMPC_ZENOH_CONFIG"
 ENV_PORT = "EMPC_ZENOH_PORT"
+#: Worker threads of Zenoh's receiving runtime in the loop's nodes (emulator, runtime): one message
+#: of the loop then wakes one receiving thread, not two (services.bus.session.receive_threads).
+LOOP_RX_THREADS = 1
+#: Zenoh's own environment variable for the sizes of its runtimes (services.bus.session.receive_threads).
+ENV_ZENOH_RUNTIME = "ZENOH_RUNTIME"
 
 #: Folder of the exported JSON Schemas, relative to the repository root.
 SCHEMA_FOLDER = "schemas/bus"

@@ -16,7 +16,14 @@ import pathlib
 
 import zenoh
 
-from services.bus._settings import DEFAULT_PORT, ENV_CONFIG, ENV_PORT, LOOPBACK, LOW_LATENCY_SETTINGS
+from services.bus._settings import (
+    DEFAULT_PORT,
+    ENV_CONFIG,
+    ENV_PORT,
+    ENV_ZENOH_RUNTIME,
+    LOOPBACK,
+    LOW_LATENCY_SETTINGS,
+)
 
 
 def peer_config(port: int = DEFAULT_PORT, host: str = LOOPBACK) -> zenoh.Config:
@@ -69,8 +76,11 @@ def open_session(config: zenoh.Config | None = None) -> zenoh.Session:
     return zenoh.open(config if config is not None else resolve_config())
 
 
-def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add ``--zenoh-config`` and ``--zenoh-port`` to a node's command."""
+def add_zenoh_arguments(parser: argparse.ArgumentParser, rx_threads: int | None = None) -> None:
+    """Add ``--zenoh-config``, ``--zenoh-port``, ``--zenoh-low-latency`` and ``--zenoh-rx-threads``.
+
+    ``rx_threads`` is the default of the last one (None: Zenoh's own); see :func:`receive_threads`.
+    """
     group = parser.add_argument_group("Zenoh")
     group.add_argument(
         "--zenoh-config", metavar="FILE", default=None,
@@ -84,6 +94,25 @@ def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
         "--zenoh-low-latency", action="store_true",
         help="Zenoh's low-latency transport (no transmission queue, no QoS; see low_latency())",
     )
+    group.add_argument(
+        "--zenoh-rx-threads", metavar="N", type=int, default=rx_threads,
+        help=f"worker threads of Zenoh's receiving runtime (default: {rx_threads or 'Zenoh’s'}; "
+        f"${ENV_ZENOH_RUNTIME} wins; see receive_threads())",
+    )
+
+
+def receive_threads(count: int) -> bool:
+    """Give Zenoh's receiving runtime ``count`` worker threads; False when ``$ZENOH_RUNTIME`` is set.
+
+    Zenoh reads its runtime configuration from the environment when it starts its runtimes, so this
+    must come before the first session is opened. With Zenoh's default of two, a message of the loop
+    wakes one receiving thread and then the other; with one, the second wake-up goes (README, issue 5).
+    A setting the user made in the environment is left alone.
+    """
+    if ENV_ZENOH_RUNTIME in os.environ:
+        return False
+    os.environ[ENV_ZENOH_RUNTIME] = f"(rx: (worker_threads: {count}))"
+    return True
 
 
 def low_latency(config: zenoh.Config) -> zenoh.Config:
@@ -100,6 +129,8 @@ def low_latency(config: zenoh.Config) -> zenoh.Config:
 
 
 def config_from_args(args: argparse.Namespace) -> zenoh.Config:
-    """The configuration chosen by the options of :func:`add_zenoh_arguments`."""
+    """The configuration chosen by the options of :func:`add_zenoh_arguments` (rx threads included)."""
+    if getattr(args, "zenoh_rx_threads", None):
+        receive_threads(args.zenoh_rx_threads)
     config = resolve_config(args.zenoh_config, args.zenoh_port)
     return low_latency(config) if args.zenoh_low_latency else config

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from services.bus import add_zenoh_arguments, config_from_args, open_session, validate_name
+from services.bus import LOOP_RX_THREADS, add_zenoh_arguments, config_from_args, open_session, validate_name
 from services.emulator._settings import LOCKSTEP_COMMAND_TIMEOUT_S, SAFE_AFTER_PERIODS, START_TIMEOUT_S
 from services.emulator.node import NO_RUNTIME, EmulatorNode, EmulatorOptions
 from services.plants import LoadProfile, PMSMDrive
@@ -70,7 +70,7 @@ def register_serve(serve_subparsers: argparse._SubParsersAction) -> None:
     )
     tuning.add_argument("--no-truth", action="store_true", help="do not publish the truth channel")
     add_process_arguments(tuning)
-    add_zenoh_arguments(pmsm)
+    add_zenoh_arguments(pmsm, rx_threads=LOOP_RX_THREADS)
     pmsm.set_defaults(func=_serve_pmsm)
 
 

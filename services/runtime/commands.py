@@ -10,7 +10,7 @@ import sys
 
 import zenoh
 
-from services.bus import add_zenoh_arguments, config_from_args, open_session, validate_name
+from services.bus import LOOP_RX_THREADS, add_zenoh_arguments, config_from_args, open_session, validate_name
 from services.runtime._settings import DEFAULT_SPEED_RPM, SWAP_TIMEOUT_S
 from services.runtime.artefacts import ArtefactUnavailable, ControllerRef, load_artefact, serve_artefacts
 from services.runtime.controller import RuntimeController, UnsupportedArtefact, build_controller
@@ -64,7 +64,7 @@ def register_serve(serve_subparsers: argparse._SubParsersAction) -> None:
         "--inject-loss", type=float, default=0.0, help="drop this fraction of the measurements on arrival"
     )
     faults.add_argument("--loss-seed", type=int, default=0)
-    add_zenoh_arguments(parser)
+    add_zenoh_arguments(parser, rx_threads=LOOP_RX_THREADS)
     parser.set_defaults(func=_serve_runtime)
 
     artefacts = serve_subparsers.add_parser(

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 
 import zenoh
 
-from services.bus import add_zenoh_arguments, config_from_args, peer_config, resolve_config
+from services.bus import add_zenoh_arguments, config_from_args, peer_config, receive_threads, resolve_config
+from services.bus._settings import ENV_ZENOH_RUNTIME
 from tests.bus.processes import free_port, wait_for
 
 #: Messages each listener must receive, and its bound on the wait (s).
@@ -67,3 +69,15 @@ def test_low_latency_option_sets_the_transport_and_turns_qos_off():
     assert json.loads(config.get_json("transport/unicast/qos/enabled")) is False
     plain = config_from_args(parser.parse_args(["--zenoh-port", "7125"]))
     assert json.loads(plain.get_json("transport/unicast/lowlatency")) is False
+
+
+def test_rx_threads_option_sizes_zenohs_receiving_runtime_unless_the_environment_does(monkeypatch):
+    monkeypatch.delenv(ENV_ZENOH_RUNTIME, raising=False)
+    parser = argparse.ArgumentParser()
+    add_zenoh_arguments(parser, rx_threads=1)
+    config_from_args(parser.parse_args(["--zenoh-port", "7125"]))
+    assert os.environ[ENV_ZENOH_RUNTIME] == "(rx: (worker_threads: 1))"
+    # the user's own setting wins over the option
+    monkeypatch.setenv(ENV_ZENOH_RUNTIME, "(rx: (worker_threads: 3))")
+    assert receive_threads(1) is False
+    assert os.environ[ENV_ZENOH_RUNTIME] == "(rx: (worker_threads: 3))"
