@@ -7,6 +7,7 @@ function of the input data, so the same law always gives byte-identical files.
 
 from __future__ import annotations
 
+import math
 import pathlib
 import re
 from collections.abc import Callable, Sequence
@@ -347,11 +348,12 @@ class FeasibleSetTest:
         lower, upper = self.lower.tolist(), self.upper.tolist()
         intervals = [
             f"{lo!r} <= t{j}" if hi == np.inf else f"t{j} <= {hi!r}" if lo == -np.inf else
-            f"{lo!r} <= t{j} <= {hi!r}"
+            f"{lo!r} <= t{j} and t{j} <= {hi!r}"
             for j, (lo, hi) in enumerate(zip(lower, upper, strict=True))
             if np.isfinite(lo) or np.isfinite(hi)
         ]
-        # ``not (…)`` rejects a NaN, which fails every comparison.
+        # ``not (…)`` rejects a NaN, which fails every comparison. Not chained (lo <= t <= hi): the
+        # interpreter fuses a float comparison with a conditional jump, not with a chain's jump.
         lines = [f"    if not ({' and '.join(intervals)}):\n        return None\n"] if intervals else []
         for rep, fast, group in zip(self.fast_A, self.fast_bound.tolist(), self.groups, strict=True):
             exact = " and ".join(f"{_affine(self.A[i].tolist())} <= {float(self.bound[i])!r}"
@@ -360,8 +362,18 @@ class FeasibleSetTest:
                 lines.append(f"    if not ({exact}):\n        return None\n")
             else:
                 first = _conditions(rep[None], np.array([fast]), rep[None] != 0.0)[0]
-                lines.append(f"    if not ({first}):\n        if not ({exact}):\n            return None\n")
+                # "if …: pass" keeps the jump after the fast test short (see python_source).
+                lines.append(f"    if {first}:\n        pass\n    elif not ({exact}):\n        return None\n")
         return "".join(lines)
+
+
+def _output(gains: list[float], bias: float) -> str:
+    """Source of  u_i = bias + Σ_j gains_j t_j,  summed left to right, the zero gains left out, and
+    without the operations that cannot change a bit of the sum: a bias of -0.0 (x + -0.0 is x for
+    every x, and most saturated laws have one) and a product by 1.0."""
+    terms = [] if bias == 0.0 and math.copysign(1.0, bias) < 0 else [repr(bias)]
+    terms += [f"t{j}" if a == 1.0 else f"{a!r} * t{j}" for j, a in enumerate(gains) if a != 0.0]
+    return " + ".join(terms) or repr(bias)
 
 
 def python_evaluator(source: str) -> Callable[[Sequence[float] | np.ndarray],
@@ -395,7 +407,9 @@ def python_source(
     the previous generator (all 22 rows of F tested, planes with every term, a list turned into an
     ndarray) this took ``law(σ)`` on EMPSC N_p = 8 from 3.3 to 1.4 µs, the F grouping accounting
     for most of it, the dropped terms and the division by a coefficient for ~9 % (one loaded core,
-    best of 300 passes).
+    best of 300 passes). The code is laid out for CPython 3.11's specialised float comparisons
+    (short conditional jumps, no chained comparisons) and the leaves skip the additions of -0.0
+    and products by 1.0: 18.6 k → 17.2 k instructions per call (callgrind), same bits.
     """
     K, k, A_F, bound_F = law_arrays(tree, laws_K, laws_k, A_F, bound_F)
     feasible = FeasibleSetTest.of(A_F, bound_F, box_only=tree.outside is not None)
@@ -412,7 +426,7 @@ def python_source(
     def leaf(law: int) -> list[str]:
         if law == tree.outside:
             return ["return None"]
-        values = [_affine(K[law, i].tolist(), k[law, i]) for i in range(K.shape[1])]
+        values = [_output(K[law, i].tolist(), float(k[law, i])) for i in range(K.shape[1])]
         if not as_array:
             return [f"return ({', '.join(values)},)"]
         # Filled in place: 40 ns less than array((…)) at two outputs, which first builds a tuple
@@ -423,6 +437,12 @@ def python_source(
     conditions = _conditions(tree.normal, tree.offset,
                              _significant(tree.normal, feasible.lower, feasible.upper))
     functions: list[str] = []
+
+    def far(node: int) -> bool:
+        """Whether the left subtree of ``node`` is more than a node over two leaves, too long for
+        a conditional jump over it to be short."""
+        left = int(tree.left[node])
+        return left >= 0 and max(int(tree.left[left]), int(tree.right[left])) >= 0
 
     def nested(root: int, indent: int) -> list[str]:
         """The subtree at ``root`` as nested if/else; subtrees deeper than _NESTED_DEPTH become
@@ -436,14 +456,24 @@ def python_source(
                 lines.append(item)
                 continue
             node, level = item
+            pad = "    " * level
             if node < 0:
-                lines += ["    " * level + statement for statement in leaf(-node - 1)]
+                lines += [pad + statement for statement in leaf(-node - 1)]
             elif level - indent >= _NESTED_DEPTH:
                 functions.append(f"def n{node}({coords}):\n" + "\n".join(nested(node, 1)) + "\n")
-                lines.append("    " * level + f"return n{node}({coords})")
+                lines.append(pad + f"return n{node}({coords})")
+            elif far(node):
+                # CPython 3.11 fuses a float comparison with the conditional jump after it only when
+                # that jump is short (no EXTENDED_ARG), and an if/else jumps over its whole left
+                # subtree: near the root every node compared generic objects. Written as
+                # "if …: pass / else: right", then the left subtree, the conditional jump skips
+                # one unconditional jump, which carries the distance (EMPSC N_p = 8: about 950 of
+                # 18 600 instructions per call less, callgrind).
+                lines += [pad + f"if {conditions[node]}:", pad + "    pass", pad + "else:"]
+                pending += [(int(tree.left[node]), level), (int(tree.right[node]), level + 1)]
             else:
-                lines.append("    " * level + f"if {conditions[node]}:")
-                pending += [(int(tree.right[node]), level + 1), "    " * level + "else:",
+                lines.append(pad + f"if {conditions[node]}:")
+                pending += [(int(tree.right[node]), level + 1), pad + "else:",
                             (int(tree.left[node]), level + 1)]
         return lines
 

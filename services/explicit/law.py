@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import bisect
 import functools
+import operator
 import pathlib
 import time
 from collections.abc import Callable, Sequence
@@ -168,15 +169,15 @@ class ExplicitLaw:
         }
 
     # -- evaluation ----------------------------------------------------------------------------
-    def __call__(self, theta: Sequence[float] | np.ndarray) -> np.ndarray | None:
-        """The applied law at θ as a new 1-D array, or None when θ lies outside the feasible set 𝓕
-        (or is not finite).
+    # The generated evaluator itself is what law(θ) calls, with no Python frame in between: the C
+    # attrgetter hands it over (a ``def __call__`` that calls it costs 350 instructions more).
+    __call__ = property(operator.attrgetter("_array_point"), doc="""\
+        law(θ): the applied law at θ as a new 1-D array, or None when θ lies outside the feasible set
+        𝓕 (or is not finite).
 
-        The generated evaluator of :attr:`point`, filling an ndarray instead of a tuple: about 0.2 µs
-        more per call than :attr:`point`. θ may be a list, a tuple or an ndarray of nθ numbers; another
-        length raises ValueError.
-        """
-        return self._array_point(theta)
+        The generated evaluator of :attr:`point`, filling an ndarray instead of a tuple. θ may be a
+        list, a tuple or an ndarray of nθ numbers; another length raises ValueError.
+        """)
 
     @functools.cached_property
     def point(self) -> Callable[[Sequence[float] | np.ndarray], tuple[float, ...] | None]:

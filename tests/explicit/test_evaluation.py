@@ -8,7 +8,9 @@ finite. Distances are in scaled units (the box mapped to [-1, 1]^nθ), where F's
 
 from __future__ import annotations
 
+import itertools
 import math
+import struct
 import tracemalloc
 
 import numpy as np
@@ -19,7 +21,7 @@ from services.explicit import ExplicitLaw, solve
 from services.explicit import codegen as codegen_module
 from services.explicit._settings import MEMBERSHIP_TOL
 from services.explicit.codegen import FeasibleSetTest, python_evaluator, python_source
-from services.explicit.tree import build_tree
+from services.explicit.tree import _affine, build_tree
 from tests.explicit.test_tree import random_mpqp
 
 #: Uniform points per law, in the box and in the box enlarged by BEYOND.
@@ -251,3 +253,19 @@ def test_repeated_rows_of_F_are_tested_once_and_exactly() -> None:
     tree = build_tree([box], [np.ones(6)], np.array([0]), 1)
     evaluate = python_evaluator(python_source(tree, np.ones((1, 1, 3)), np.zeros((1, 1)), A, bound))
     np.testing.assert_array_equal(np.array([evaluate(p) is not None for p in points.tolist()]), exact)
+
+
+def test_a_law_written_without_its_neutral_operations_gives_the_same_bits() -> None:
+    """A leaf leaves out a bias of -0.0 and writes a gain of 1.0 as the bare t_j: on every pair of
+    special and ordinary values (signed zeros, infinities, NaN) the sum has the bits of the one
+    written out in full."""
+    values = [0.0, -0.0, 1.5, -2.25e-300, 3.0e300, math.inf, -math.inf, math.nan]
+    for bias, gains in itertools.product([-0.0, 0.0, 0.25], [[1.0, -0.5], [0.0, 1.0], [1.0, 1.0]]):
+        lean = compile(codegen_module._output(gains, bias), "<lean>", "eval")
+        full = compile(_affine(gains, bias), "<full>", "eval")
+        for t0, t1 in itertools.product(values, repeat=2):
+            point = {"t0": t0, "t1": t1}
+            assert struct.pack("d", eval(lean, point)) == struct.pack("d", eval(full, point)), \
+                (bias, gains, t0, t1)
+    assert "-0.0" not in codegen_module._output([1.0, 2.0], -0.0)
+    assert codegen_module._output([0.0, 0.0], -0.0) == "-0.0"
