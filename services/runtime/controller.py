@@ -93,6 +93,22 @@ class MeasurementLimits:
 
     def reject_reason(self, m: Measurement) -> str | None:
         """Why ``m`` must not reach the controller, or None when it is plausible."""
+        # Every period passes this test: a plausible measurement is told by comparisons alone (NaN
+        # fails each of them, ±inf the first), without building the names of the values.
+        i_d, i_q = m.i_dq
+        inf, current_max = math.inf, self.current_max
+        if (
+            abs(m.t) < inf
+            and abs(m.omega_m) <= self.omega_max
+            and abs(i_d) <= current_max
+            and abs(i_q) <= current_max
+            and abs(m.theta_e) <= self.theta_max
+            and abs(m.omega_m) < inf
+            and abs(i_d) < inf
+            and abs(i_q) < inf
+            and abs(m.theta_e) < inf
+        ):
+            return None
         values = {"t": m.t, "theta_e": m.theta_e, "omega_m": m.omega_m, "i_d": m.i_dq[0], "i_q": m.i_dq[1]}
         for name, value in values.items():
             if not math.isfinite(value):
