@@ -22,13 +22,14 @@ The batch is timed in wall clock and in CPU time (``batch_points_per_cpu_s``). E
 applied outputs are compared with the law's (max abs difference). The generated evaluator is built
 (and timed, ``evaluator_seconds``, with its source size) before the timed passes. Targets (issue 2
 §5): single point ≥ 4× faster than daqp and piqp; batch ≥ 1e6 points/s. Writes
-``out/bench/online_eval.{csv,md,json}``.
+``out/bench/online_eval.{csv,md,json}``, with the machine's load average at the end.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 
 import numpy as np
@@ -196,6 +197,8 @@ def main(quick: bool = False, *, horizon: int | None = None, n_points: int | Non
         "target_4x_met_point": bool(fastest_online_point >= TARGET_RATIO),
         "batch_points_per_s": rate, "target_1e6_met": bool(rate >= TARGET_BATCH),
         "batch_points_per_cpu_s": n_batch / cpu_batch,
+        # The 1-minute load average at the end: other work on the shared machine, for the record.
+        "load_average": os.getloadavg()[0],
     }
     write_table("online_eval", COLUMNS, rows, [f"{k}: {v}" for k, v in summary.items()], out_dir)
     (out_dir / "online_eval.json").write_text(json.dumps({"summary": summary, "rows": rows}, indent=1,
