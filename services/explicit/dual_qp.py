@@ -218,6 +218,13 @@ def _dual_active_set(G, Hinv_A, A, A_abs, b, B, H, f, F, z0_f, z0_F, theta, max_
                         t1 = ratio
                         q = j
             if dependent and q < 0:
+                # The certificate's weights, solved again in plain coordinates (least squares), so
+                # that wᵀA vanishes to rounding and FeasibilityTest can accept it; where that makes a
+                # weight negative, the method's own r stands (and the check decides).
+                if k:
+                    r_plain = np.linalg.lstsq(_rows_transposed(A, W, k), -A[p].copy())[0]
+                    if np.all(r_plain >= 0.0):
+                        r[:k] = r_plain
                 certificate[p] = 1.0
                 for j in range(k):
                     certificate[W[j]] = r[j]

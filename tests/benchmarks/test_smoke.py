@@ -76,4 +76,12 @@ def _check_online_eval(result: dict) -> None:
     assert np.isfinite(summary["batch_points_per_s"]) and summary["batch_points_per_s"] > 0
 
 
-CHECKS = {"mpqp1": _check_mpqp1, "empsc": _check_empsc, "online_eval": _check_online_eval}
+def _check_point_qp(result: dict) -> None:
+    summary = result["summary"]
+    assert summary["feasibility_disagree"] == 0 and summary["worse_optimum"] == 0, summary
+    for row in result["rows"]:
+        assert row["optimal"] + row["infeasible"] + row["unsettled"] == summary["points_per_problem"], row
+
+
+CHECKS = {"mpqp1": _check_mpqp1, "empsc": _check_empsc, "online_eval": _check_online_eval,
+          "point_qp": _check_point_qp}
