@@ -64,9 +64,9 @@ def register_serve(serve_subparsers: argparse._SubParsersAction) -> None:
     )
     tuning.add_argument(
         "--handler",
-        choices=("callback", "channel"),
+        choices=("callback", "direct", "channel"),
         default="callback",
-        help="receive commands in a callback, or from a polled FIFO channel",
+        help="commands in a callback (direct: on Zenoh's receiving thread) or from a polled FIFO channel",
     )
     tuning.add_argument("--no-truth", action="store_true", help="do not publish the truth channel")
     add_process_arguments(tuning)

@@ -8,7 +8,7 @@ loop. The ordering is services.control.simulation.run_scenario's, so a lockstep 
 an offline run of the same controller.
 
 - **lockstep**: the period waits for the command answering measurement k (up to a timeout), so the
-  run is deterministic and goes as fast as the loop allows. With the callback handler the period runs
+  run is deterministic and goes as fast as the loop allows. With a callback handler the period runs
   in the command's callback itself: apply the command, step the drive, publish measurement k+1 and
   the truth of period k, with no hand-off to another thread (each costs a thread wake-up, tens of µs).
   The main thread only watches the clock: a period whose command does not come within the timeout
@@ -81,7 +81,9 @@ class EmulatorOptions:
     start_timeout: float = START_TIMEOUT_S
     express: bool = False
     busy_wait: bool = False
-    handler: str = "callback"  # how commands are received: "callback" or "channel" (FIFO, polled)
+    # how commands are received: "callback" (on zenoh-python's callback thread), "direct" (a callback on
+    # Zenoh's receiving thread, one thread hand-off less) or "channel" (FIFO, polled)
+    handler: str = "callback"
     truth: bool = True
     status_every: int = STATUS_EVERY_PERIODS
     cpu_latency_held: bool = False  # whether the process holds a CPU-latency request (its status says)
@@ -121,7 +123,7 @@ class EmulatorNode:
         self._runtime_alive = threading.Event()
         # lockstep in the command callback (module docstring): the lock guards the drive and the
         # counters; the main thread waits on _wake for a timeout or the runtime's token going
-        self._in_callback = options.mode == "lockstep" and options.handler == "callback"
+        self._in_callback = options.mode == "lockstep" and options.handler != "channel"
         self._lock = threading.Lock()
         self._wake = threading.Event()
         self._accepting = False  # a measurement is out and its period not yet run
@@ -385,7 +387,10 @@ class EmulatorNode:
             drive_key(self.drive_id, Channel.TRUTH), congestion_control=block
         )
         self._status_pub = self.session.declare_publisher(drive_key(self.drive_id, Channel.STATUS))
-        handler = zenoh.handlers.FifoChannel(CHANNEL_CAPACITY) if o.handler == "channel" else self._on_command
+        if o.handler == "channel":
+            handler = zenoh.handlers.FifoChannel(CHANNEL_CAPACITY)
+        else:
+            handler = zenoh.handlers.Callback(self._on_command, indirect=o.handler != "direct")
         self._command_sub = self.session.declare_subscriber(
             drive_key(self.drive_id, Channel.COMMAND), handler
         )

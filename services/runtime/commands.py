@@ -56,7 +56,12 @@ def register_serve(serve_subparsers: argparse._SubParsersAction) -> None:
         "--speed-rpm", type=float, default=DEFAULT_SPEED_RPM, help="speed reference, a step at t = 0 (rpm)"
     )
     tuning = parser.add_argument_group("loop options (see tests/benchmarks/bench_loop.py)")
-    tuning.add_argument("--handler", choices=("callback", "channel"), default="callback")
+    tuning.add_argument(
+        "--handler",
+        choices=("callback", "direct", "channel"),
+        default="callback",
+        help="measurements in a callback (direct: on Zenoh's receiving thread) or from a FIFO channel",
+    )
     tuning.add_argument("--express", action="store_true", help="express (unbatched) command publisher")
     add_process_arguments(tuning)
     faults = parser.add_argument_group("fault injection (tests)")

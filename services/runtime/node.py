@@ -72,7 +72,7 @@ class SpeedReference:
 class RuntimeOptions:
     """How the node runs (the benchmark compares these)."""
 
-    handler: str = "callback"  # "callback" or "channel"
+    handler: str = "callback"  # "callback", "direct" (on Zenoh's receiving thread) or "channel"
     express: bool = False
     inject_loss: float = 0.0  # fraction of measurements dropped on arrival (fault injection)
     loss_seed: int = 0
@@ -292,7 +292,14 @@ class RuntimeNode:
             worker = threading.Thread(target=self._drain, args=(subscriber, stop), daemon=True)
             worker.start()
         else:
-            subscriber = self.session.declare_subscriber(key, lambda s: self.handle(s.payload.to_bytes()))
+            def on_measurement(sample: zenoh.Sample) -> None:
+                self.handle(sample.payload.to_bytes())
+
+            # "direct": on Zenoh's receiving thread, without the hand-off to zenoh-python's callback thread
+            indirect = self.options.handler != "direct"
+            subscriber = self.session.declare_subscriber(
+                key, zenoh.handlers.Callback(on_measurement, indirect=indirect)
+            )
         queryable = self.session.declare_queryable(swap_key(self.drive), self._on_swap_query)
         token = self.session.liveliness().declare_token(liveliness_key(self.drive, NODE_NAME))
         self._usage_at_ready = process_usage()

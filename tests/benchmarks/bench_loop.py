@@ -6,16 +6,18 @@
 
 - **lockstep**: closed-loop periods per second of wall clock, emulator and runtime in two processes
   (target ≥ 5000/s), with and without the truth channel, over Zenoh's low-latency transport, without
-  the CPU-latency request, and under SCHED_FIFO (alone and with the low-latency transport).
+  the CPU-latency request, with both nodes' callbacks on Zenoh's receiving thread (direct), and under
+  SCHED_FIFO (alone and with the low-latency transport).
   The emulator reports where its wall clock went: waiting for the command (bus + runtime) or
   simulating the drive (services.plants.PMSMDrive.step), so the rate the bus and runtime alone would
   allow (periods / wait time) is reported beside the real one.
 - **realtime** at T_s = 0.5 ms (2 kHz): the fraction of periods whose command missed its deadline
   (one period after the measurement; target ≤ 0.1 %) and the p99 measurement-to-command latency seen
   by the emulator (target < 300 µs), for each variant of VARIANTS: express publishers, busy-wait
-  pacing, the channel handler instead of the callback, CPU affinity, a 0.1 ms GIL switch interval,
-  the low-latency transport, nice −15, SCHED_FIFO (alone, with express, with the low-latency
-  transport, with the channel), no CPU-latency request, and all of them. A period the emulator
+  pacing, the channel handler instead of the callback, direct callbacks (on Zenoh's receiving thread),
+  CPU affinity, a 0.1 ms GIL switch interval, the low-latency transport, nice −15, SCHED_FIFO (alone,
+  with express, with the low-latency transport, with the channel), no CPU-latency request, and all
+  of them. A period the emulator
   itself starts more than T_s/2 late (its physics or the OS) is an overrun, counted apart.
 - **CPU-latency request**: both nodes hold a 0 µs PM QoS request by default (services.runtime.process.
   CpuLatencyRequest), so idle CPUs poll rather than halt; each run records whether each node held it,
@@ -58,6 +60,8 @@ RUN_TIMEOUT_S = 900.0
 NO_REQUEST = "--no-cpu-latency-request"
 #: The nodes' option for Zenoh's low-latency transport (services.bus.session.low_latency).
 LOW_LATENCY = "--zenoh-low-latency"
+#: Both nodes' callbacks on Zenoh's receiving thread, not zenoh-python's callback thread.
+DIRECT = ("--handler", "direct")
 #: SCHED_FIFO priority of the variants that ask for one (both nodes).
 RT_PRIORITY = "50"
 #: name -> (emulator options, runtime options) of the lockstep runs.
@@ -66,13 +70,14 @@ LOCKSTEP_VARIANTS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "without truth": (("--no-truth",), ()),
     "with truth, low-latency transport": ((LOW_LATENCY,), (LOW_LATENCY,)),
     "with truth, no CPU-latency request": ((NO_REQUEST,), (NO_REQUEST,)),
+    "with truth, direct callbacks": (DIRECT, DIRECT),
     "with truth, SCHED_FIFO": (("--rt-priority", RT_PRIORITY), ("--rt-priority", RT_PRIORITY)),
     "with truth, SCHED_FIFO, low-latency": (
         ("--rt-priority", RT_PRIORITY, LOW_LATENCY),
         ("--rt-priority", RT_PRIORITY, LOW_LATENCY),
     ),
 }
-QUICK_LOCKSTEP = ("with truth", "with truth, no CPU-latency request")
+QUICK_LOCKSTEP = ("with truth", "with truth, no CPU-latency request", "with truth, direct callbacks")
 #: name -> (emulator options, runtime options, environment of both). Two cores here: the emulator on
 #: CPU 0, the runtime on CPU 1. The last variant shortens Python's GIL switch interval from 5 ms to
 #: 0.1 ms in both nodes.
@@ -83,6 +88,7 @@ VARIANTS: dict[str, tuple[tuple[str, ...], tuple[str, ...], dict[str, str]]] = {
     "busy-wait pacing": (("--busy-wait",), (), {}),
     "channel handler (runtime)": ((), ("--handler", "channel"), {}),
     "channel handler (emulator, polled)": (("--handler", "channel"), (), {}),
+    "direct callbacks": (DIRECT, DIRECT, {}),
     "cpu affinity": (("--cpu", "0"), ("--cpu", "1"), {}),
     "GIL switch interval 0.1 ms": ((), (), {ENV_SWITCH_INTERVAL: "0.0001"}),
     "low-latency transport": ((LOW_LATENCY,), (LOW_LATENCY,), {}),

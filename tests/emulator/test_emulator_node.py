@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from services.bus import Truth
 from services.emulator.node import NO_RUNTIME, truth_message
 from services.plants import PMSMDrive
@@ -39,12 +41,13 @@ WARM_UP_COMMANDS = 200
 STATE_TIMEOUT_S = 30.0
 
 
-def test_lockstep_runtime_killed_goes_safe_and_resumes_on_restart(loop: Loop, loop_store) -> None:
+@pytest.mark.parametrize("handler", ["callback", "direct"])
+def test_lockstep_runtime_killed_goes_safe_and_resumes(loop: Loop, loop_store, handler: str) -> None:
     # Lockstep runs each period in the command callback: without commands, the main thread must
     # still notice the token going, drive the safe state on its own, and hand back to the callbacks.
     _, labels = loop_store
-    loop.runtime(labels[0], name="runtime-1")
-    loop.emulator("--mode", "lockstep")
+    loop.runtime(labels[0], "--handler", handler, name="runtime-1")
+    loop.emulator("--mode", "lockstep", "--handler", handler)
     wait_until(lambda: len(loop.watch.commands) >= WARM_UP_COMMANDS, STATE_TIMEOUT_S, "the loop to run")
     loop.children.kill("runtime-1")
 
@@ -58,7 +61,7 @@ def test_lockstep_runtime_killed_goes_safe_and_resumes_on_restart(loop: Loop, lo
     assert 0 <= safe.counters["safe_since_period"] - safe.counters["last_command_period"] <= 2, safe
 
     commands_before = len(loop.watch.commands)
-    loop.runtime(labels[0], name="runtime-2")
+    loop.runtime(labels[0], "--handler", handler, name="runtime-2")
     wait_until(lambda: state_is("ok"), STATE_TIMEOUT_S, "the loop to resume")
     wait_until(
         lambda: len(loop.watch.commands) >= commands_before + WARM_UP_COMMANDS,
