@@ -150,8 +150,10 @@ def test_limits_fail_cleanly(server):
 
 def test_progress_events_and_healthz_during_a_compile(server):
     with server.client() as client:
-        # A triple-integrator MPC: a few seconds of compile on the reference machine.
-        reply = client.post("/v1/controllers", json=double_integrator_request("slow", 7, order=3))
+        # A fourth-order integrator MPC (1097 regions): about 5 s of compile, partition and tree, on this
+        # machine. The triple integrator of N = 7 that served before compiles in under a second since the
+        # solver's point solves were compiled, too short to sample /healthz ten times.
+        reply = client.post("/v1/controllers", json=double_integrator_request("slow", 9, order=4))
         job = reply.json()
         url = f"/v1/jobs/{job['job']}"
         deadline = time.monotonic() + 60
