@@ -374,6 +374,29 @@ class _Explorer:
                 self._drain()
 
     def _covered(self, samples: np.ndarray) -> np.ndarray:
+        """For each sample, whether some region found so far contains it, or the QP is proven infeasible
+        there (no region can).
+
+        Most samples are settled by a point solve: the region of its strictly complementary active set
+        contains the sample. That costs the same at any number of regions, while testing the regions
+        grew with them (MPQP1 #47: 70 000 regions, 3200 samples, about 20 s). The rest are tested
+        against the regions by :meth:`_contained`.
+        """
+        covered = np.zeros(samples.shape[0], dtype=bool)
+        for i, s in enumerate(samples):
+            result = self._settled(s)
+            if result is None:
+                continue
+            if result.status != OPTIMAL:
+                covered[i] = True
+            elif result.active is not None:
+                known = self.region_of_active.get(result.active)
+                covered[i] = known is not None and self._contains(known, s, tol=0.0)
+        rest = np.flatnonzero(~covered)
+        covered[rest] = self._contained(samples[rest])
+        return covered
+
+    def _contained(self, samples: np.ndarray) -> np.ndarray:
         """For each sample, whether some region found so far contains it.
 
         Regions are tested largest first, in groups of about ``_COVER_BLOCK_ENTRIES`` row × sample
