@@ -77,7 +77,7 @@ class DualActiveSetQP:
 
     def __call__(self, theta: np.ndarray) -> DualResult:
         p = self.problem
-        status, z, active, lam, k, certificate, strict = _dual_active_set(
+        status, z, active, k, certificate, strict = _dual_active_set(
             self._G, self._Hinv_A, self._A, self._A_abs, p.b, self._B, self._H, p.f, self._F,
             self._z0_f, self._z0_F, np.ascontiguousarray(theta, dtype=float), self._max_iter,
             DUAL_QP_FEASIBILITY, DUAL_QP_DEPENDENT, DUAL_QP_COMBINATION, DUAL_QP_MULTIPLIER, _CANDIDATE_SLACK,
@@ -146,7 +146,7 @@ def _is_combination(A, p, W, k, r, tol):
 @numba.njit(cache=True)
 def _dual_active_set(G, Hinv_A, A, A_abs, b, B, H, f, F, z0_f, z0_F, theta, max_iter, feas_tol, dep_tol,
                      combination_tol, mult_tol, candidate_slack, support_multiplier):
-    """The method of the module docstring. Returns (status, z, W, λ_W, |W|, certificate, strict)."""
+    """The method of the module docstring. Returns (status, z, W, |W|, certificate, strict)."""
     m, nz = A.shape
     nt = theta.size
     z0 = z0_f.copy()
@@ -193,7 +193,7 @@ def _dual_active_set(G, Hinv_A, A, A_abs, b, B, H, f, F, z0_f, z0_F, theta, max_
             for j in range(k):
                 rhs[j] = -G[W[j], p]
             if not _cholesky_solve(G, W, k, rhs, L, r):
-                return UNSETTLED, z0, W, lam, k, certificate, False
+                return UNSETTLED, z0, W, k, certificate, False
             schur = G[p, p]
             for j in range(k):
                 schur += G[p, W[j]] * r[j]
@@ -205,7 +205,7 @@ def _dual_active_set(G, Hinv_A, A, A_abs, b, B, H, f, F, z0_f, z0_F, theta, max_
             if dependent:
                 solved, r_plain = solve_dense(_rows_transposed(A, W, k), -A[p])
                 if not solved:
-                    return UNSETTLED, z0, W, lam, k, certificate, False
+                    return UNSETTLED, z0, W, k, certificate, False
                 r[:k] = r_plain
             elif schur <= dep_tol * G[p, p]:
                 dependent = _is_combination(A, p, W, k, r, combination_tol)
@@ -228,7 +228,7 @@ def _dual_active_set(G, Hinv_A, A, A_abs, b, B, H, f, F, z0_f, z0_F, theta, max_
                 certificate[p] = 1.0
                 for j in range(k):
                     certificate[W[j]] = r[j]
-                return INFEASIBLE, z0, W, lam, k, certificate, False
+                return INFEASIBLE, z0, W, k, certificate, False
             t2 = np.inf if dependent else viol_p / schur
             t = min(t1, t2)
             if t > 0.0:
@@ -255,7 +255,7 @@ def _dual_active_set(G, Hinv_A, A, A_abs, b, B, H, f, F, z0_f, z0_F, theta, max_
                     lam[j] = lam[j + 1]
                 k -= 1
     else:
-        return UNSETTLED, z0, W, lam, k, certificate, False
+        return UNSETTLED, z0, W, k, certificate, False
     # W tight exactly: λ_W from G_WW λ_W = v_W, which also clears the drift of the updates.
     for j in range(k):
         acc = -h[W[j]]
@@ -263,7 +263,7 @@ def _dual_active_set(G, Hinv_A, A, A_abs, b, B, H, f, F, z0_f, z0_F, theta, max_
             acc += A[W[j], c] * z0[c]
         rhs[j] = acc
     if not _cholesky_solve(G, W, k, rhs, L, lam):
-        return UNSETTLED, z0, W, lam, k, certificate, False
+        return UNSETTLED, z0, W, k, certificate, False
     z[:] = z0
     for j in range(k):
         for c in range(nz):
@@ -280,7 +280,7 @@ def _dual_active_set(G, Hinv_A, A, A_abs, b, B, H, f, F, z0_f, z0_F, theta, max_
         gradient_big = max(gradient_big, abs(g))
     for j in range(k):
         if lam[j] < -mult_tol * gradient_big:
-            return UNSETTLED, z0, W, lam, k, certificate, False
+            return UNSETTLED, z0, W, k, certificate, False
         if lam[j] <= support_multiplier * gradient_big:
             strict = False
     for i in range(m):
@@ -292,7 +292,7 @@ def _dual_active_set(G, Hinv_A, A, A_abs, b, B, H, f, F, z0_f, z0_F, theta, max_
         slack = h[i] - value
         row_scale = 1.0 + abs(h[i]) + size
         if slack < -feas_tol * row_scale:
-            return UNSETTLED, z0, W, lam, k, certificate, False
+            return UNSETTLED, z0, W, k, certificate, False
         if not in_w[i] and slack <= candidate_slack * row_scale:
             strict = False
-    return OPTIMAL, z, W, lam, k, certificate, strict
+    return OPTIMAL, z, W, k, certificate, strict
