@@ -63,30 +63,25 @@ class ActiveSetAlgebra:
             return True
         if len(active) > self.problem.nz:
             return False
-        s = np.linalg.svd(self.problem.A[list(active)], compute_uv=False)
-        return bool(s[-1] > LICQ_TOL * max(s[0], 1.0))
+        return _independent_rows(self.problem.A, np.array(active, dtype=np.int64), LICQ_TOL)
 
     def law(self, active: tuple[int, ...]) -> ActiveSetLaw:
         """Optimiser, multipliers and region inequalities of ``active`` (which must satisfy LICQ)."""
         p = self.problem
-        idx = np.array(active, dtype=np.int64)
-        mask = np.ones(p.m, dtype=bool)
-        mask[idx] = False
-        inactive = np.flatnonzero(mask)
-        K, k, L, l, rows_A, rows_b = _law_arrays(idx, inactive, self.Hinv_F, self.Hinv_f, self.Hinv_A,
-                                                 self._A_Hinv_A, self._A_Hinv_F, self._A_Hinv_f, p.B, p.b)
-        row_kind = np.concatenate([np.zeros(inactive.size, dtype=int), np.ones(idx.size, dtype=int)])
-        row_index = np.concatenate([inactive, idx])
-        return ActiveSetLaw(tuple(active), K, k, L, l, rows_A, rows_b, row_kind, row_index)
+        arrays = _law_arrays(np.array(active, dtype=np.int64), self.Hinv_F, self.Hinv_f, self.Hinv_A,
+                             self._A_Hinv_A, self._A_Hinv_F, self._A_Hinv_f, p.B, p.b)
+        return ActiveSetLaw(tuple(active), *arrays)
 
-    def value_function(self, law: ActiveSetLaw) -> tuple[np.ndarray, np.ndarray, float]:
-        """(Q_v, q_v, c_v) of J*(θ) = ½ θᵀ Q_v θ + q_vᵀ θ + c_v on the region of ``law``."""
+    def value_functions(self, K: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(Q_v, q_v, c_v) of J*(θ) = ½ θᵀ Q_v θ + q_vᵀ θ + c_v on the regions of the laws z = K_r θ + k_r,
+        stacked: K (R, nz, nθ), k (R, nz) → Q_v (R, nθ, nθ), q_v (R, nθ), c_v (R,)."""
         p = self.problem
-        K, k = law.K, law.k
-        Q_v = K.T @ p.H @ K + K.T @ p.F + p.F.T @ K
-        q_v = K.T @ p.H @ k + K.T @ p.f + p.F.T @ k
-        c_v = float(0.5 * k @ p.H @ k + p.f @ k)
-        return 0.5 * (Q_v + Q_v.T), q_v, c_v
+        K_T = K.transpose(0, 2, 1)
+        HK = p.H @ K
+        Q_v = K_T @ (HK + p.F) + p.F.T @ K
+        q_v = np.einsum("rji,rj->ri", HK, k) + K_T @ p.f + k @ p.F
+        c_v = np.einsum("rj,rj->r", k, 0.5 * k @ p.H + p.f)
+        return 0.5 * (Q_v + Q_v.transpose(0, 2, 1)), q_v, c_v
 
     def identify(self, z: np.ndarray, theta: np.ndarray) -> tuple[int, ...]:
         """A linearly independent optimal active set at θ from an (accurate) optimiser z.
@@ -114,12 +109,15 @@ class ActiveSetAlgebra:
 
 
 @numba.njit(cache=True)
-def _law_arrays(idx, inactive, Hinv_F, Hinv_f, Hinv_A, A_Hinv_A, A_Hinv_F, A_Hinv_f, B, b):
-    """(K, k, L, l, rows_A, rows_b) of the module docstring for the active rows ``idx``, compiled: the
-    exploration builds one law per region and per failed guess, and numpy's calls on these small
-    matrices cost several times their arithmetic. With S = A H⁻¹ A_𝒜ᵀ the primal rows are
-    A_𝒩 K − B_𝒩 = −(A H⁻¹ F)_𝒩 − S_𝒩 L − B_𝒩 and b_𝒩 + (A H⁻¹ f)_𝒩 + S_𝒩 l."""
+def _law_arrays(idx, Hinv_F, Hinv_f, Hinv_A, A_Hinv_A, A_Hinv_F, A_Hinv_f, B, b):
+    """(K, k, L, l, rows_A, rows_b, row_kind, row_index) of :class:`ActiveSetLaw` for the active rows
+    ``idx`` (ascending), compiled: the exploration builds one law per region and per failed guess, and
+    numpy's calls on these small matrices cost several times their arithmetic. With S = A H⁻¹ A_𝒜ᵀ the
+    primal rows are A_𝒩 K − B_𝒩 = −(A H⁻¹ F)_𝒩 − S_𝒩 L − B_𝒩 and b_𝒩 + (A H⁻¹ f)_𝒩 + S_𝒩 l."""
     na, nt, nz = idx.size, B.shape[1], Hinv_F.shape[0]
+    is_active = np.zeros(b.size, np.bool_)
+    is_active[idx] = True
+    inactive = np.flatnonzero(~is_active)
     L = np.zeros((na, nt))
     l = np.zeros(na)
     if na:
@@ -159,4 +157,16 @@ def _law_arrays(idx, inactive, Hinv_F, Hinv_f, Hinv_A, A_Hinv_A, A_Hinv_F, A_Hin
         for j in range(nt):
             rows_A[inactive.size + i, j] = -L[i, j]
         rows_b[inactive.size + i] = l[i]
-    return K, k, L, l, rows_A, rows_b
+    row_kind = np.zeros(inactive.size + na, np.int64)
+    row_kind[inactive.size:] = 1
+    row_index = np.concatenate((inactive, idx))
+    return K, k, L, l, rows_A, rows_b, row_kind, row_index
+
+
+@numba.njit(cache=True)
+def _independent_rows(A, idx, tol):
+    """Whether the rows ``idx`` of A are linearly independent: σ_min > tol · max(σ_max, 1). Compiled,
+    since the exploration asks it for every guessed active set and numpy's SVD call costs ~10x its
+    arithmetic on these few short rows."""
+    singular = np.linalg.svd(A[idx], full_matrices=False)[1]
+    return singular[-1] > tol * max(singular[0], 1.0)

@@ -29,6 +29,12 @@ from ._settings import (
 _RADIUS_CAP = 10.0
 #: Rows with a smaller norm are constant: 0 ≤ b.
 _ZERO_ROW = 1e-12
+#: Newton steps towards a region's analytic centre.
+_CENTRE_ITERATIONS = 5
+#: Decimals to which two unit rows must agree to count as one (:func:`unique_rows`).
+_UNIQUE_DECIMALS = 12
+#: Slack with which a row still counts as reachable in the box (:func:`box_reach_rows`).
+_BOX_REACH_TOL = 1e-12
 
 
 def normalise(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
@@ -49,7 +55,7 @@ def unique_rows(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     Of parallel rows with the same normal (equal to 12 decimals) the tightest is kept.
     """
     order = np.argsort(b, kind="stable")
-    rounded = np.ascontiguousarray(np.round(A[order], 12) + 0.0)  # + 0.0 folds −0.0 into 0.0
+    rounded = np.ascontiguousarray(np.round(A[order], _UNIQUE_DECIMALS) + 0.0)  # + 0.0 folds −0.0 into 0.0
     # Each row's bytes as one opaque item: np.unique then compares whole rows, and its index of first
     # occurrence in b-sorted order is the tightest row of each normal.
     items = rounded.view(np.dtype((np.void, rounded.dtype.itemsize * rounded.shape[1]))).ravel()
@@ -151,14 +157,32 @@ def _as_arrays(found: list[Facet], n: int) -> tuple[np.ndarray, np.ndarray]:
             np.array([f.point for f in found]).reshape(len(found), n))
 
 
-def analytic_center(A: np.ndarray, b: np.ndarray, start: np.ndarray, iterations: int = 5) -> np.ndarray:
-    """A point near the analytic centre of {θ : Aθ ≤ b}, by damped Newton steps from a strict interior point.
+def region_rows(
+    A: np.ndarray, b: np.ndarray, P: np.ndarray, p: np.ndarray, interior: np.ndarray | None,
+    inconsistent_tol: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None, float] | None:
+    """The rows of a critical region {A θ ≤ b} ∩ {P θ ≤ p}, normalised, deduplicated, and a centre.
 
-    It only needs to sit well inside the polytope (for the facets' ascents), not to be the exact centre.
+    As :func:`normalise` then :func:`unique_rows` on the stacked system (one compiled pass: the
+    exploration builds one of these per region, where numpy's calls on ~60 × 7 arrays cost several
+    times the arithmetic). Returns (rows, A_u, b_u, centre, radius), ``rows`` indexing the stacked
+    system, or None when a constant row reads 0 ≤ b < −``inconsistent_tol``. When ``interior`` lies
+    farther than ``RADIUS_TOL`` from every row, the centre is a point near the analytic centre (damped
+    Newton steps from it: the facets' ascents need a point well inside, not the exact centre) and the
+    radius its distance to the nearest row; otherwise the centre is None and the caller decides.
     """
-    A = np.ascontiguousarray(A, dtype=float)
-    return start + _newton_centre(A, b - A @ start, np.arange(A.shape[0]), -1, np.zeros(A.shape[1]),
-                                  iterations)
+    start = np.full(A.shape[1], np.nan) if interior is None else np.asarray(interior, dtype=float)
+    ok, rows, A_u, b_u, centre, radius = _region_rows(
+        np.ascontiguousarray(A, dtype=float), np.asarray(b, dtype=float), P, p, start, inconsistent_tol)
+    if not ok:
+        return None
+    return rows, A_u, b_u, (None if radius == -np.inf else centre), radius
+
+
+def box_reach_rows(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Whether each unit row a_iᵀs ≤ b_i can be reached inside the box [−1, 1]^nθ (max a_iᵀs = |a_i|₁):
+    a row the box alone implies is no facet of a region in the box."""
+    return np.abs(A).sum(axis=1) > b - _BOX_REACH_TOL
 
 
 # -- compiled kernels ------------------------------------------------------------------------------
@@ -212,9 +236,10 @@ def _add_row(A: np.ndarray, i: int, k: int, Q: np.ndarray, R: np.ndarray) -> boo
 
 
 @numba.njit(cache=True)
-def _ascend(A, beta, alive, j, cap, cut_tol, max_iter, y, W, k, Q, R, in_w, Ay, d, Ad, h, lam):
+def _ascend(A, beta, alive, j, cap, cut_tol, max_iter, y, W, k, Q, R, in_w, Ay, d, Ad, h, lam, factored):
     """Increase a_jᵀy over {A y ≤ β} (the ``alive`` rows) with row j relaxed to β_j + cap, from a feasible y
-    with tight rows W[:k].
+    with tight rows W[:k]; ``factored`` when Q[:k], R[:k, :k] already orthonormalise W[:k] and Ay holds
+    A y (as an ascent leaves them), else they are computed here.
 
     The working set W holds linearly independent tight rows; the direction is a_j projected on their
     null space, and at a stationary point the row with the most negative multiplier is dropped (the
@@ -229,17 +254,19 @@ def _ascend(A, beta, alive, j, cap, cut_tol, max_iter, y, W, k, Q, R, in_w, Ay, 
         if W[r] != j:  # row j is relaxed in this LP, so it cannot be tight
             W[kept] = W[r]
             kept += 1
+    factored = factored and kept == k
     k = kept
     in_w[:] = False
     for r in range(k):
         in_w[W[r]] = True
-        if not _add_row(A, W[r], r, Q, R):
+        if not factored and not _add_row(A, W[r], r, Q, R):
             return -2, k
-    for i in range(m):
-        acc = 0.0
-        for c in range(n):
-            acc += A[i, c] * y[c]
-        Ay[i] = acc
+    if not factored:
+        for i in range(m):
+            acc = 0.0
+            for c in range(n):
+                acc += A[i, c] * y[c]
+            Ay[i] = acc
     degenerate = False
     for _ in range(max_iter):
         for s in range(k):
@@ -357,9 +384,17 @@ def _irredundant(A, beta, cut_tol, cap, max_iter):
     Ad = np.zeros(m)
     h = np.zeros(n)
     lam = np.zeros(n)
-    y_start = np.zeros(n)
-    W_start = np.empty(n, np.int64)
-    k_start = 0
+    # Optimal points of the redundant rows' LPs (and the centre, y = 0), each with its tight rows, their
+    # factors and A y: the LP of row j starts from the one that already goes furthest along a_j, a few
+    # pivots from its optimum. They stay feasible, since rows only ever leave the system.
+    starts_y = np.zeros((m + 1, n))
+    starts_W = np.empty((m + 1, n), np.int64)
+    starts_k = np.zeros(m + 1, np.int64)
+    starts_Q = np.empty((m + 1, n, n))
+    starts_R = np.empty((m + 1, n, n))
+    starts_Ay = np.empty((m + 1, m))
+    starts_Ay[0] = 0.0
+    n_starts = 1
     y = np.zeros(n)
     W = np.empty(n, np.int64)
     # A redundant row leaves the system before the next test: of two rows on one facet, each is
@@ -369,10 +404,22 @@ def _irredundant(A, beta, cut_tol, cap, max_iter):
     for j in range(m - 1, -1, -1):
         if status[j] == 1:
             continue
-        y[:] = y_start
-        W[:] = W_start
-        s, k = _ascend(A, beta, alive, j, cap, cut_tol, max_iter, y, W, k_start, Q, R, in_w, Ay, d, Ad, h,
-                       lam)
+        start = 0
+        furthest = -np.inf
+        for v in range(n_starts):
+            reach = 0.0
+            for col in range(n):
+                reach += A[j, col] * starts_y[v, col]
+            if reach > furthest:
+                furthest = reach
+                start = v
+        y[:] = starts_y[start]
+        W[:] = starts_W[start]
+        Q[:] = starts_Q[start]
+        R[:] = starts_R[start]
+        Ay[:] = starts_Ay[start]
+        s, k = _ascend(A, beta, alive, j, cap, cut_tol, max_iter, y, W, starts_k[start], Q, R, in_w, Ay, d,
+                       Ad, h, lam, True)
         status[j] = s
         alive[j] = s != 0
         if s == 1:
@@ -384,18 +431,27 @@ def _irredundant(A, beta, cut_tol, cap, max_iter):
                 points[j, col] = y[col] * (beta[j] / reach)
         elif s == 0:
             # An optimum of a redundant row lies in the polytope: a feasible start for the next LP.
-            y_start[:] = y
-            W_start[:] = W
-            k_start = k
+            starts_y[n_starts] = y
+            starts_W[n_starts] = W
+            starts_k[n_starts] = k
+            starts_Q[n_starts] = Q
+            starts_R[n_starts] = R
+            starts_Ay[n_starts] = Ay
+            n_starts += 1
     return status, points
 
 
 @numba.njit(cache=True)
 def solve_dense(M: np.ndarray, r: np.ndarray) -> tuple[bool, np.ndarray]:
     """M x = r by Gaussian elimination with partial pivoting; False when a pivot is negligible."""
-    n = r.size
-    M = M.copy()
     x = r.copy()
+    return _solve_in_place(M.copy(), x), x
+
+
+@numba.njit(cache=True)
+def _solve_in_place(M, x):
+    """:func:`solve_dense` overwriting M (with its elimination) and x (from r to the solution)."""
+    n = x.size
     big = 0.0
     for i in range(n):
         for k in range(n):
@@ -406,7 +462,7 @@ def solve_dense(M: np.ndarray, r: np.ndarray) -> tuple[bool, np.ndarray]:
             if abs(M[i, c]) > abs(M[p, c]):
                 p = i
         if abs(M[p, c]) <= FACET_PIVOT * big:
-            return False, x
+            return False
         if p != c:
             for k in range(n):
                 M[c, k], M[p, k] = M[p, k], M[c, k]
@@ -422,7 +478,7 @@ def solve_dense(M: np.ndarray, r: np.ndarray) -> tuple[bool, np.ndarray]:
         for k in range(c + 1, n):
             acc -= M[c, k] * x[k]
         x[c] = acc / M[c, c]
-    return True, x
+    return True
 
 
 @numba.njit(cache=True)
@@ -432,10 +488,16 @@ def _newton_centre(A, beta, rows, on, y, iterations):
     n = A.shape[1]
     size = n + 1 if on >= 0 else n
     y = y.copy()
+    K = np.empty((size, size))
+    rhs = np.empty(size)
+    solution = np.empty(size)
+    slacks = np.empty(rows.size)
+    # The Hessian Σ a_i a_iᵀ / s_i² as BᵀB with B's rows a_i / s_i, held by column so that each entry
+    # is one dot product accumulated in a register.
+    B = np.zeros((n, rows.size))
     for _ in range(iterations):
-        K = np.zeros((size, size))
-        rhs = np.zeros(size)
-        for i in rows:
+        for r in range(rows.size):
+            i = rows[r]
             if i == on:
                 continue
             slack = beta[i]
@@ -443,30 +505,41 @@ def _newton_centre(A, beta, rows, on, y, iterations):
                 slack -= A[i, c] * y[c]
             if slack <= 0.0:
                 return y
+            slacks[r] = slack
             inv = 1.0 / slack
             for c in range(n):
-                rhs[c] -= inv * A[i, c]
-                for e in range(n):
-                    K[c, e] += inv * inv * A[i, c] * A[i, e]
+                B[c, r] = inv * A[i, c]
+        for c in range(n):
+            acc = 0.0
+            for r in range(rows.size):
+                acc -= B[c, r]
+            rhs[c] = acc
+            for e in range(c + 1):
+                acc = 0.0
+                for r in range(rows.size):
+                    acc += B[c, r] * B[e, r]
+                K[c, e] = acc
+                K[e, c] = acc
         if on >= 0:
             for c in range(n):
                 K[c, n] = A[on, c]
                 K[n, c] = A[on, c]
-        ok, solution = solve_dense(K, rhs)
-        if not ok:
+            K[n, n] = 0.0
+            rhs[n] = 0.0
+        solution[:] = rhs
+        if not _solve_in_place(K, solution):
             return y
         decrease = 0.0
         reach = 1.0
-        for i in rows:
+        for r in range(rows.size):
+            i = rows[r]
             if i == on:
                 continue
             rate = 0.0
-            slack = beta[i]
             for c in range(n):
                 rate += A[i, c] * solution[c]
-                slack -= A[i, c] * y[c]
             if rate > 0.0:
-                reach = min(reach, FACET_NEWTON_DAMPING * slack / rate)
+                reach = min(reach, FACET_NEWTON_DAMPING * slacks[r] / rate)
         for c in range(n):
             decrease += rhs[c] * solution[c]
             y[c] += reach * solution[c]
@@ -482,3 +555,60 @@ def _facet_centres(A, beta, rows, points, iterations):
     for j in rows:
         centres[j] = _newton_centre(A, beta, rows, j, points[j], iterations)
     return centres
+
+
+@numba.njit(cache=True)
+def _region_rows(A, b, P, p, start, inconsistent_tol):
+    """Kernel of :func:`region_rows`; ``start`` all NaN when there is no interior point."""
+    m_law, n = A.shape
+    m = m_law + P.shape[0]
+    stacked = np.empty((m, n))
+    bound = np.empty(m)
+    stacked[:m_law] = A
+    stacked[m_law:] = P
+    bound[:m_law] = b
+    bound[m_law:] = p
+    live = np.zeros(m, np.bool_)
+    for i in range(m):
+        norm = 0.0
+        for c in range(n):
+            norm += stacked[i, c] * stacked[i, c]
+        norm = np.sqrt(norm)
+        if norm < _ZERO_ROW:
+            if bound[i] < -inconsistent_tol:
+                return False, np.empty(0, np.int64), stacked[:0], bound[:0], start, -np.inf
+            continue
+        live[i] = True
+        for c in range(n):
+            stacked[i, c] /= norm
+        bound[i] /= norm
+    rounded = np.empty((m, n))
+    for i in range(m):
+        for c in range(n):
+            rounded[i, c] = round(stacked[i, c], _UNIQUE_DECIMALS)
+    # Of rows with one rounded normal the tightest stays, the first of equally tight ones.
+    keep = live.copy()
+    for i in range(m):
+        if not live[i]:
+            continue
+        for j in range(m):
+            if j == i or not live[j] or not (bound[j] < bound[i] or (bound[j] == bound[i] and j < i)):
+                continue
+            same = True
+            for c in range(n):
+                if rounded[i, c] != rounded[j, c]:
+                    same = False
+                    break
+            if same:
+                keep[i] = False
+                break
+    rows = np.flatnonzero(keep)
+    A_u = stacked[rows]
+    b_u = bound[rows]
+    if np.isnan(start[0]):
+        return True, rows, A_u, b_u, start, -np.inf
+    beta = b_u - A_u @ start
+    if beta.min() <= RADIUS_TOL:
+        return True, rows, A_u, b_u, start, -np.inf
+    centre = start + _newton_centre(A_u, beta, np.arange(rows.size), -1, np.zeros(n), _CENTRE_ITERATIONS)
+    return True, rows, A_u, b_u, centre, (b_u - A_u @ centre).min()

@@ -18,6 +18,7 @@ from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from . import polytope
@@ -50,19 +51,48 @@ _PERTURB_TRIES = 5
 #: Decimals of a facet's unit normal and offset in the index of facet hyperplanes. Two regions that
 #: share a facet compute its hyperplane from different laws, equal to far more digits than this.
 _PLANE_DECIMALS = 6
+#: Significant decimals of an affine law's index key (relative to its largest coefficient).
+_LAW_DECIMALS = 9
 
 
-def _plane_keys(A: np.ndarray, b: np.ndarray) -> list[bytes]:
-    """Hash keys of the hyperplanes a_iᵀs = b_i (unit rows), rounded to ``_PLANE_DECIMALS``."""
-    rounded = np.round(np.hstack([A, b[:, None]]), _PLANE_DECIMALS) + 0.0  # + 0.0 folds −0.0 into 0.0
-    return [row.tobytes() for row in rounded]
+def _plane_keys(A: np.ndarray, b: np.ndarray) -> tuple[list[bytes], list[bytes]]:
+    """Hash keys of the hyperplanes a_iᵀs = b_i (unit rows), rounded to ``_PLANE_DECIMALS``, and of the
+    same hyperplanes with the opposite normal (rounding to nearest is odd, so one rounding serves both)."""
+    rounded = _rounded_planes(A, b)
+    width = (A.shape[1] + 1) * rounded.itemsize
+    raw = rounded.tobytes()
+    half = len(raw) // 2
+    return ([raw[at:at + width] for at in range(0, half, width)],
+            [raw[at:at + width] for at in range(half, len(raw), width)])
 
 
 def _law_key(law: ActiveSetLaw) -> bytes:
-    """A hash key of the optimiser z = Kθ + k, to 9 significant digits of its largest coefficient."""
-    coefficients = np.concatenate([law.K.ravel(), law.k])
-    scale = max(float(np.abs(coefficients).max(initial=0.0)), 1e-300)
-    return (np.round(coefficients / scale, 9) + 0.0).tobytes()
+    """A hash key of the optimiser z = Kθ + k, to ``_LAW_DECIMALS`` significant digits of its largest
+    coefficient."""
+    return _rounded_law(law.K, law.k).tobytes()
+
+
+@numba.njit(cache=True)
+def _rounded_law(K: np.ndarray, k: np.ndarray) -> np.ndarray:
+    """(K, k) flattened, divided by its largest magnitude and rounded (compiled: one call per region)."""
+    coefficients = np.concatenate((K.ravel(), k))
+    scale = max(np.abs(coefficients).max(), 1e-300)
+    for i in range(coefficients.size):
+        coefficients[i] = round(coefficients[i] / scale, _LAW_DECIMALS) + 0.0  # + 0.0 folds −0.0 into 0.0
+    return coefficients
+
+
+@numba.njit(cache=True)
+def _rounded_planes(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """[A b] rounded to ``_PLANE_DECIMALS`` ([0]) and its negation ([1]), −0.0 folded into 0.0."""
+    m, n = A.shape
+    rounded = np.empty((2, m, n + 1))
+    for i in range(m):
+        for c in range(n + 1):
+            value = round(A[i, c] if c < n else b[i], _PLANE_DECIMALS)
+            rounded[0, i, c] = value + 0.0
+            rounded[1, i, c] = -value + 0.0
+    return rounded
 
 
 class _RowStore:
@@ -113,6 +143,9 @@ class _Explorer:
         self.feasibility = self.point_solver.feasible
         P, p = problem.parameter_constraints()
         self.P, self.p, _ = polytope.normalise(P, p)
+        # Row kind and origin of the parameter-set rows, which follow a law's rows in every region.
+        self._parameter_kind = np.full(self.p.size, 2)
+        self._parameter_index = np.arange(self.p.size)
         self.regions: list[_Region] = []
         self.seen: set[tuple[int, ...]] = set()
         self.queue: deque[tuple[int, int]] = deque()  # (region, row of that region)
@@ -167,22 +200,13 @@ class _Explorer:
             return None
         self.seen.add(active)
         law = law or self.algebra.law(active)
-        A = np.vstack([law.rows_A, self.P])
-        b = np.concatenate([law.rows_b, self.p])
-        kind = np.concatenate([law.row_kind, np.full(self.p.size, 2)])
-        index = np.concatenate([law.row_index, np.arange(self.p.size)])
-        norms = np.linalg.norm(A, axis=1)
-        constant = norms < 1e-12
-        if np.any(b[constant] < -MEMBERSHIP_TOL):
+        stacked = polytope.region_rows(law.rows_A, law.rows_b, self.P, self.p, interior, MEMBERSHIP_TOL)
+        if stacked is None:
             return None
-        keep = ~constant
-        A, b, kind, index = A[keep] / norms[keep, None], b[keep] / norms[keep], kind[keep], index[keep]
-        unique = polytope.unique_rows(A, b)
-        A, b, kind, index = A[unique], b[unique], kind[unique], index[unique]
-        if interior is not None and np.min(b - A @ interior) > RADIUS_TOL:
-            center = polytope.analytic_center(A, b, interior)
-            radius = float(np.min(b - A @ center))
-        else:
+        kept, A, b, center, radius = stacked
+        kind = np.concatenate([law.row_kind, self._parameter_kind])[kept]
+        index = np.concatenate([law.row_index, self._parameter_index])[kept]
+        if center is None:
             center, radius = polytope.chebyshev(A, b)
             if center is None or radius < RADIUS_TOL:
                 return None
@@ -194,8 +218,7 @@ class _Explorer:
                 self.region_of_active[active] = other
                 return other
         # Rows that the parameter box alone implies cannot be facets; skipping them saves LPs.
-        box_max = np.abs(A).sum(axis=1)
-        candidates = np.flatnonzero((box_max > b - 1e-12) | (kind == 2))
+        candidates = np.flatnonzero(polytope.box_reach_rows(A, b) | (kind == 2))
         facet_rows, facet_points = polytope.facets_by_ascent(A[candidates], b[candidates], center)
         rows = candidates[facet_rows]
         region = _Region(law, A[rows], b[rows], kind[rows], index[rows], center, radius)
@@ -206,11 +229,12 @@ class _Explorer:
         self.regions_of_law.setdefault(key, []).append(number)
         self._facet_points[number] = facet_points
         rows_of_plane: dict[bytes, list[int]] = {}
-        for j, key in enumerate(_plane_keys(region.A, region.b)):
-            self._regions_of_plane.setdefault(key, []).append(number)
-            rows_of_plane.setdefault(key, []).append(j)
+        keys, opposite_keys = _plane_keys(region.A, region.b)
+        for j, plane in enumerate(keys):
+            self._regions_of_plane.setdefault(plane, []).append(number)
+            rows_of_plane.setdefault(plane, []).append(j)
         self._rows_of_plane[number] = rows_of_plane
-        self._opposite_planes[number] = _plane_keys(-region.A, -region.b)
+        self._opposite_planes[number] = opposite_keys
         for j in range(rows.size):
             self.queue.append((number, j))
         self._check_limits()
@@ -218,20 +242,21 @@ class _Explorer:
         return number
 
     def _region_at(self, s: np.ndarray, guess: tuple[int, ...] | None,
-                   plane: bytes | None = None) -> int | None:
+                   plane: bytes | None = None, independent: bool = False) -> int | None:
         """The region containing s, built if new; ``_INFEASIBLE`` when the point solve (its
         infeasibility confirmed by an LP) finds no z at s; None when no region could be identified.
 
         ``guess`` is a likely active set at s, ``plane`` the key of a facet hyperplane near s (the
-        regions having it as a facet are tested before all others).
+        regions having it as a facet are tested before all others); ``independent`` when the guess is
+        known to satisfy LICQ (a subset of a region's active set).
         """
         if guess is not None:
             known = self.region_of_active.get(guess)
             if known is not None and self._contains(known, s):
                 return known
-            if guess not in self.seen and self.algebra.independent(guess):
+            if guess not in self.seen and (independent or self.algebra.independent(guess)):
                 law = self.algebra.law(guess)
-                if np.all(law.rows_A @ s <= law.rows_b + MEMBERSHIP_TOL):
+                if polytope.max_violation(law.rows_A, law.rows_b, s) <= MEMBERSHIP_TOL:
                     built = self._build(guess, interior=s, law=law)
                     if built is not None and self._contains(built, s):
                         return built
@@ -305,7 +330,7 @@ class _Explorer:
                     continue
                 self.boundary.append((normal, float(region.b[row])))
                 return
-            neighbour = self._region_at(s, guess, opposite)
+            neighbour = self._region_at(s, guess, opposite, independent=kind == 1)
             # piqp may "solve" a QP that is infeasible by less than its tolerance, leaving no region
             # to identify: then the LP decides (an infeasible verdict was already LP-confirmed).
             if neighbour == _INFEASIBLE or (neighbour is None and not self._feasible(s)):
@@ -500,7 +525,7 @@ def solve(
     explorer = _Explorer(scaled, settings, progress)
     found = explorer.run()
     A_f, b_f = explorer.feasible_set()
-    regions = [_to_theta_units(r, explorer.algebra, c, d) for r in found]
+    regions = _to_theta_units(found, explorer.algebra, c, d)
     F_A, F_b = _rows_to_theta(A_f, b_f, c, d)
     return ExplicitLaw.from_regions(problem, regions, selected, F_A, F_b,
                                     seconds=time.perf_counter() - explorer.started)
@@ -514,16 +539,24 @@ def _rows_to_theta(
     return A_t, b + A_t @ c
 
 
-def _to_theta_units(r: _Region, algebra: ActiveSetAlgebra, c: np.ndarray, d: np.ndarray) -> CriticalRegion:
-    A_r, b_r = _rows_to_theta(r.A, r.b, c, d)
-    law = r.law
-    K = law.K / d
-    k = law.k - K @ c
-    L = law.L / d
-    l = law.l - L @ c
-    Q_s, q_s, c_s = algebra.value_function(law)
-    D_inv = np.diag(1.0 / d)
-    Q_v = D_inv @ Q_s @ D_inv
-    q_v = D_inv @ q_s - Q_v @ c
-    c_v = c_s - q_s @ (c / d) + 0.5 * (c / d) @ Q_s @ (c / d)
-    return CriticalRegion(A_r, b_r, law.active, K, k, L, l, Q_v, q_v, float(c_v), c + d * r.center, r.radius)
+def _to_theta_units(
+    found: list[_Region], algebra: ActiveSetAlgebra, c: np.ndarray, d: np.ndarray
+) -> list[CriticalRegion]:
+    """The regions found in scaled s = (θ − c)/d, with their laws and value functions rewritten in θ
+    (stacked: per region, numpy's calls on these small matrices cost ~10x their arithmetic)."""
+    K_s = np.stack([r.law.K for r in found])
+    k_s = np.stack([r.law.k for r in found])
+    Q_s, q_s, c_s = algebra.value_functions(K_s, k_s)
+    K = K_s / d
+    k = k_s - K @ c
+    # With s = D⁻¹(θ − c): Q_v = D⁻¹ Q_s D⁻¹, q_v = D⁻¹ q_s − Q_v c, c_v = c_s − q_sᵀ D⁻¹c + ½ cᵀ Q_v c.
+    Q_v = Q_s * np.outer(1.0 / d, 1.0 / d)
+    q_v = q_s / d - Q_v @ c
+    c_v = c_s - q_s @ (c / d) + 0.5 * ((c / d) @ Q_s) @ (c / d)
+    regions = []
+    for i, r in enumerate(found):
+        A_r, b_r = _rows_to_theta(r.A, r.b, c, d)
+        L = r.law.L / d
+        regions.append(CriticalRegion(A_r, b_r, r.law.active, K[i], k[i], L, r.law.l - L @ c, Q_v[i], q_v[i],
+                                      float(c_v[i]), c + d * r.center, r.radius))
+    return regions

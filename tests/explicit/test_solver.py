@@ -231,3 +231,32 @@ def test_unique_rows_keeps_the_tightest_of_each_normal(distinct: int, copies: in
     expected = [i for i in range(b.size)
                 if not any(np.array_equal(A[j], A[i]) and (b[j], j) < (b[i], i) for j in range(b.size))]
     np.testing.assert_array_equal(polytope.unique_rows(A, b), expected)
+
+
+@given(st.integers(1, 10), st.integers(1, 3), st.integers(1, 6), st.integers(0, 2**32 - 1))
+@settings(max_examples=60, deadline=None)
+def test_region_rows_match_normalise_then_unique_rows(distinct: int, copies: int, ntheta: int,
+                                                      seed: int) -> None:
+    """The compiled stacking of a law's rows with the parameter box against the numpy path it replaces
+    (normalise, then unique_rows): the same rows in the same order, constant rows dropped, an
+    inconsistent constant row reported; its centre lies at least its radius inside every row."""
+    from services.explicit import polytope
+
+    rng = np.random.default_rng(seed)
+    normals = rng.normal(size=(distinct, ntheta))
+    # copies of a row at positive scales and a zero row: normalisation must make the copies one normal
+    A = normals[rng.integers(0, distinct, distinct * copies)] * rng.uniform(0.5, 2.0, (distinct * copies, 1))
+    A = np.vstack([A, np.zeros((1, ntheta))])
+    b = np.r_[rng.uniform(0.5, 2.0, A.shape[0] - 1), 0.0]
+    P, p, _ = polytope.normalise(np.vstack([np.eye(ntheta), -np.eye(ntheta)]), np.ones(2 * ntheta))
+    stacked_A, stacked_b, _ = polytope.normalise(np.vstack([A, P]), np.r_[b, p])
+    expected = polytope.unique_rows(stacked_A, stacked_b)
+    rows, A_u, b_u, centre, radius = polytope.region_rows(A, b, P, p, np.zeros(ntheta), 1e-8)
+    live = np.flatnonzero(np.linalg.norm(np.vstack([A, P]), axis=1) >= 1e-12)
+    np.testing.assert_array_equal(rows, live[expected])
+    np.testing.assert_array_equal(A_u, stacked_A[expected])
+    np.testing.assert_array_equal(b_u, stacked_b[expected])
+    assert centre is not None and radius > 0
+    assert np.all(b_u - A_u @ centre >= radius - 1e-12)
+    assert polytope.region_rows(A, np.r_[b[:-1], -1.0], P, p, None, 1e-8) is None
+    assert polytope.region_rows(A, b, P, p, None, 1e-8)[3] is None  # no interior point: no centre
