@@ -20,6 +20,7 @@ import scipy.linalg
 import scipy.optimize
 
 from ._settings import ACTIVE_TOL, LICQ_TOL
+from .polytope import kernel_array
 from .problem import MPQP
 
 
@@ -49,13 +50,16 @@ class ActiveSetAlgebra:
     def __init__(self, problem: MPQP) -> None:
         self.problem = problem
         self._chol = scipy.linalg.cho_factor(problem.H)
-        self.Hinv_A = scipy.linalg.cho_solve(self._chol, problem.A.T)  # H⁻¹ Aᵀ, (nz, m)
-        self.Hinv_f = scipy.linalg.cho_solve(self._chol, problem.f)
-        self.Hinv_F = scipy.linalg.cho_solve(self._chol, problem.F)
+        self.Hinv_A = kernel_array(scipy.linalg.cho_solve(self._chol, problem.A.T))  # H⁻¹ Aᵀ, (nz, m)
+        self.Hinv_f = kernel_array(scipy.linalg.cho_solve(self._chol, problem.f))
+        self.Hinv_F = kernel_array(scipy.linalg.cho_solve(self._chol, problem.F))
         # Every product of an active set's law is a slice of these: A H⁻¹ Aᵀ, A H⁻¹ F, A H⁻¹ f.
-        self._A_Hinv_A = problem.A @ self.Hinv_A
-        self._A_Hinv_F = problem.A @ self.Hinv_F
-        self._A_Hinv_f = problem.A @ self.Hinv_f
+        self._A_Hinv_A = kernel_array(problem.A @ self.Hinv_A)
+        self._A_Hinv_F = kernel_array(problem.A @ self.Hinv_F)
+        self._A_Hinv_f = kernel_array(problem.A @ self.Hinv_f)
+        self._A = kernel_array(problem.A)
+        self._B = kernel_array(problem.B)
+        self._b = kernel_array(problem.b)
 
     def independent(self, active: tuple[int, ...]) -> bool:
         """LICQ: the active rows of A are linearly independent."""
@@ -63,13 +67,12 @@ class ActiveSetAlgebra:
             return True
         if len(active) > self.problem.nz:
             return False
-        return _independent_rows(self.problem.A, np.array(active, dtype=np.int64), LICQ_TOL)
+        return _independent_rows(self._A, np.array(active, dtype=np.int64), LICQ_TOL)
 
     def law(self, active: tuple[int, ...]) -> ActiveSetLaw:
         """Optimiser, multipliers and region inequalities of ``active`` (which must satisfy LICQ)."""
-        p = self.problem
         arrays = _law_arrays(np.array(active, dtype=np.int64), self.Hinv_F, self.Hinv_f, self.Hinv_A,
-                             self._A_Hinv_A, self._A_Hinv_F, self._A_Hinv_f, p.B, p.b)
+                             self._A_Hinv_A, self._A_Hinv_F, self._A_Hinv_f, self._B, self._b)
         return ActiveSetLaw(tuple(active), *arrays)
 
     def value_functions(self, K: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

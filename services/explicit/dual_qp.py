@@ -34,7 +34,7 @@ from ._settings import (
     DUAL_QP_ITERATIONS_PER_ROW,
     DUAL_QP_MULTIPLIER,
 )
-from .polytope import solve_dense
+from .polytope import kernel_array, solve_dense
 from .problem import MPQP
 
 #: Statuses of :func:`_dual_active_set`.
@@ -64,21 +64,22 @@ class DualActiveSetQP:
     def __init__(self, problem: MPQP) -> None:
         self.problem = problem
         chol = scipy.linalg.cho_factor(problem.H)
-        self._Hinv_A = np.ascontiguousarray(scipy.linalg.cho_solve(chol, problem.A.T))  # (nz, m)
-        self._G = np.ascontiguousarray(problem.A @ self._Hinv_A)
-        self._z0_f = -scipy.linalg.cho_solve(chol, problem.f)
-        self._z0_F = np.ascontiguousarray(-scipy.linalg.cho_solve(chol, problem.F))
-        self._A = np.ascontiguousarray(problem.A)
+        self._Hinv_A = kernel_array(scipy.linalg.cho_solve(chol, problem.A.T))  # (nz, m)
+        self._G = kernel_array(problem.A @ self._Hinv_A)
+        self._z0_f = kernel_array(-scipy.linalg.cho_solve(chol, problem.f))
+        self._z0_F = kernel_array(-scipy.linalg.cho_solve(chol, problem.F))
+        self._A = kernel_array(problem.A)
         self._A_abs = np.abs(self._A)
-        self._B = np.ascontiguousarray(problem.B)
-        self._H = np.ascontiguousarray(problem.H)
-        self._F = np.ascontiguousarray(problem.F)
+        self._b = kernel_array(problem.b)
+        self._B = kernel_array(problem.B)
+        self._H = kernel_array(problem.H)
+        self._f = kernel_array(problem.f)
+        self._F = kernel_array(problem.F)
         self._max_iter = DUAL_QP_ITERATIONS_PER_ROW * (problem.m + problem.nz) + 10
 
     def __call__(self, theta: np.ndarray) -> DualResult:
-        p = self.problem
         status, z, active, k, certificate, strict = _dual_active_set(
-            self._G, self._Hinv_A, self._A, self._A_abs, p.b, self._B, self._H, p.f, self._F,
+            self._G, self._Hinv_A, self._A, self._A_abs, self._b, self._B, self._H, self._f, self._F,
             self._z0_f, self._z0_F, np.ascontiguousarray(theta, dtype=float), self._max_iter,
             DUAL_QP_FEASIBILITY, DUAL_QP_DEPENDENT, DUAL_QP_COMBINATION, DUAL_QP_MULTIPLIER, _CANDIDATE_SLACK,
             _SUPPORT_MULTIPLIER)

@@ -33,8 +33,18 @@ _ZERO_ROW = 1e-12
 _CENTRE_ITERATIONS = 5
 #: Decimals to which two unit rows must agree to count as one (:func:`unique_rows`).
 _UNIQUE_DECIMALS = 12
-#: Slack with which a row still counts as reachable in the box (:func:`box_reach_rows`).
+#: Weights 1 + this·c of coordinate c in the digest that groups possibly equal rows (an irrational step,
+#: so that distinct rows rarely share a digest).
+_DIGEST_WEIGHT = 0.6180339887498949
+#: Slack with which a row still counts as reachable in the box (:func:`region_rows`).
 _BOX_REACH_TOL = 1e-12
+
+
+def kernel_array(x: np.ndarray) -> np.ndarray:
+    """x as a writable C-ordered float64 copy: every array handed to a compiled kernel has this one
+    type, so a kernel compiles once, whatever order or flags the problem's arrays carry (a second
+    specialisation costs seconds of compilation inside the first solve that meets it)."""
+    return np.array(x, dtype=float, order="C")
 
 
 def normalise(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
@@ -160,29 +170,25 @@ def _as_arrays(found: list[Facet], n: int) -> tuple[np.ndarray, np.ndarray]:
 def region_rows(
     A: np.ndarray, b: np.ndarray, P: np.ndarray, p: np.ndarray, interior: np.ndarray | None,
     inconsistent_tol: float,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None, float] | None:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None, float] | None:
     """The rows of a critical region {A θ ≤ b} ∩ {P θ ≤ p}, normalised, deduplicated, and a centre.
 
     As :func:`normalise` then :func:`unique_rows` on the stacked system (one compiled pass: the
     exploration builds one of these per region, where numpy's calls on ~60 × 7 arrays cost several
-    times the arithmetic). Returns (rows, A_u, b_u, centre, radius), ``rows`` indexing the stacked
-    system, or None when a constant row reads 0 ≤ b < −``inconsistent_tol``. When ``interior`` lies
-    farther than ``RADIUS_TOL`` from every row, the centre is a point near the analytic centre (damped
-    Newton steps from it: the facets' ascents need a point well inside, not the exact centre) and the
-    radius its distance to the nearest row; otherwise the centre is None and the caller decides.
+    times the arithmetic). Returns (rows, A_u, b_u, reach, centre, radius), ``rows`` indexing the
+    stacked system, or None when a constant row reads 0 ≤ b < −``inconsistent_tol``. ``reach`` tells
+    which rows the box [−1, 1]^nθ reaches (max a_iᵀs = |a_i|₁ > b_i): a row the box alone implies is no
+    facet of a region in the box. When ``interior`` lies farther than ``RADIUS_TOL`` from every row,
+    the centre is a point near the analytic centre (damped Newton steps from it: the facets' ascents
+    need a point well inside, not the exact centre) and the radius its distance to the nearest row;
+    otherwise the centre is None and the caller decides.
     """
     start = np.full(A.shape[1], np.nan) if interior is None else np.asarray(interior, dtype=float)
-    ok, rows, A_u, b_u, centre, radius = _region_rows(
+    ok, rows, A_u, b_u, reach, centre, radius = _region_rows(
         np.ascontiguousarray(A, dtype=float), np.asarray(b, dtype=float), P, p, start, inconsistent_tol)
     if not ok:
         return None
-    return rows, A_u, b_u, (None if radius == -np.inf else centre), radius
-
-
-def box_reach_rows(A: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Whether each unit row a_iᵀs ≤ b_i can be reached inside the box [−1, 1]^nθ (max a_iᵀs = |a_i|₁):
-    a row the box alone implies is no facet of a region in the box."""
-    return np.abs(A).sum(axis=1) > b - _BOX_REACH_TOL
+    return rows, A_u, b_u, reach, (None if radius == -np.inf else centre), radius
 
 
 # -- compiled kernels ------------------------------------------------------------------------------
@@ -576,39 +582,52 @@ def _region_rows(A, b, P, p, start, inconsistent_tol):
         norm = np.sqrt(norm)
         if norm < _ZERO_ROW:
             if bound[i] < -inconsistent_tol:
-                return False, np.empty(0, np.int64), stacked[:0], bound[:0], start, -np.inf
+                return False, np.empty(0, np.int64), stacked[:0], bound[:0], live[:0], start, -np.inf
             continue
         live[i] = True
         for c in range(n):
             stacked[i, c] /= norm
         bound[i] /= norm
     rounded = np.empty((m, n))
+    # Equal rounded rows have equal weighted sums, so only rows of equal sums need comparing.
+    digest = np.empty(m)
     for i in range(m):
+        total = 0.0
         for c in range(n):
             rounded[i, c] = round(stacked[i, c], _UNIQUE_DECIMALS)
+            total += rounded[i, c] * (1.0 + _DIGEST_WEIGHT * c)
+        digest[i] = total if live[i] else np.inf
+    order = np.argsort(digest)
     # Of rows with one rounded normal the tightest stays, the first of equally tight ones.
     keep = live.copy()
-    for i in range(m):
-        if not live[i]:
-            continue
-        for j in range(m):
-            if j == i or not live[j] or not (bound[j] < bound[i] or (bound[j] == bound[i] and j < i)):
-                continue
-            same = True
-            for c in range(n):
-                if rounded[i, c] != rounded[j, c]:
-                    same = False
+    run = 0
+    while run < m and live[order[run]]:
+        run_end = run + 1
+        while run_end < m and digest[order[run_end]] == digest[order[run]]:
+            run_end += 1
+        for u in range(run, run_end):
+            i = order[u]
+            for v in range(run, run_end):
+                j = order[v]
+                if j == i or not (bound[j] < bound[i] or (bound[j] == bound[i] and j < i)):
+                    continue
+                same = True
+                for c in range(n):
+                    if rounded[i, c] != rounded[j, c]:
+                        same = False
+                        break
+                if same:
+                    keep[i] = False
                     break
-            if same:
-                keep[i] = False
-                break
+        run = run_end
     rows = np.flatnonzero(keep)
     A_u = stacked[rows]
     b_u = bound[rows]
+    reach = np.abs(A_u).sum(axis=1) > b_u - _BOX_REACH_TOL
     if np.isnan(start[0]):
-        return True, rows, A_u, b_u, start, -np.inf
+        return True, rows, A_u, b_u, reach, start, -np.inf
     beta = b_u - A_u @ start
     if beta.min() <= RADIUS_TOL:
-        return True, rows, A_u, b_u, start, -np.inf
+        return True, rows, A_u, b_u, reach, start, -np.inf
     centre = start + _newton_centre(A_u, beta, np.arange(rows.size), -1, np.zeros(n), _CENTRE_ITERATIONS)
-    return True, rows, A_u, b_u, centre, (b_u - A_u @ centre).min()
+    return True, rows, A_u, b_u, reach, centre, (b_u - A_u @ centre).min()

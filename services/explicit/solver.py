@@ -203,7 +203,7 @@ class _Explorer:
         stacked = polytope.region_rows(law.rows_A, law.rows_b, self.P, self.p, interior, MEMBERSHIP_TOL)
         if stacked is None:
             return None
-        kept, A, b, center, radius = stacked
+        kept, A, b, reach, center, radius = stacked
         kind = np.concatenate([law.row_kind, self._parameter_kind])[kept]
         index = np.concatenate([law.row_index, self._parameter_index])[kept]
         if center is None:
@@ -218,7 +218,7 @@ class _Explorer:
                 self.region_of_active[active] = other
                 return other
         # Rows that the parameter box alone implies cannot be facets; skipping them saves LPs.
-        candidates = np.flatnonzero(polytope.box_reach_rows(A, b) | (kind == 2))
+        candidates = np.flatnonzero(reach | (kind == 2))
         facet_rows, facet_points = polytope.facets_by_ascent(A[candidates], b[candidates], center)
         rows = candidates[facet_rows]
         region = _Region(law, A[rows], b[rows], kind[rows], index[rows], center, radius)

@@ -251,12 +251,13 @@ def test_region_rows_match_normalise_then_unique_rows(distinct: int, copies: int
     P, p, _ = polytope.normalise(np.vstack([np.eye(ntheta), -np.eye(ntheta)]), np.ones(2 * ntheta))
     stacked_A, stacked_b, _ = polytope.normalise(np.vstack([A, P]), np.r_[b, p])
     expected = polytope.unique_rows(stacked_A, stacked_b)
-    rows, A_u, b_u, centre, radius = polytope.region_rows(A, b, P, p, np.zeros(ntheta), 1e-8)
+    rows, A_u, b_u, reach, centre, radius = polytope.region_rows(A, b, P, p, np.zeros(ntheta), 1e-8)
     live = np.flatnonzero(np.linalg.norm(np.vstack([A, P]), axis=1) >= 1e-12)
     np.testing.assert_array_equal(rows, live[expected])
     np.testing.assert_array_equal(A_u, stacked_A[expected])
     np.testing.assert_array_equal(b_u, stacked_b[expected])
+    np.testing.assert_array_equal(reach, np.abs(A_u).sum(axis=1) > b_u - 1e-12)
     assert centre is not None and radius > 0
     assert np.all(b_u - A_u @ centre >= radius - 1e-12)
     assert polytope.region_rows(A, np.r_[b[:-1], -1.0], P, p, None, 1e-8) is None
-    assert polytope.region_rows(A, b, P, p, None, 1e-8)[3] is None  # no interior point: no centre
+    assert polytope.region_rows(A, b, P, p, None, 1e-8)[4] is None  # no interior point: no centre
