@@ -11,6 +11,14 @@
   The emulator reports where its wall clock went: waiting for the command (bus + runtime) or
   simulating the drive (services.plants.PMSMDrive.step), so the rate the bus and runtime alone would
   allow (periods / wait time) is reported beside the real one.
+- **bus alone**, beside the lockstep runs: a ping-pong between two processes over Zenoh, the ceiling of
+  lockstep on this stack. Each peer opens its session, holds the CPU-latency request and declares its
+  publisher and subscriber as the nodes do, with the nodes' options; the ping publishes a measurement
+  (encoded with the bus codec) from the callback of the command answering the last one, as the
+  emulator's lockstep period does; the echo decodes each one and answers with a command, as the runtime
+  does. Neither has physics or a controller, so the round trips per second bound the periods per second.
+  A tighter bound adds to each round trip the cheapest drive step of the lockstep rows (mean per period)
+  and the controller's median answer (services.runtime.controller, timed in the benchmark's process).
 - **realtime** at T_s = 0.5 ms (2 kHz): the fraction of periods whose command missed its deadline
   (one period after the measurement; target ≤ 0.1 %) and the p99 measurement-to-command latency seen
   by the emulator (target < 300 µs), for each variant of VARIANTS: express publishers, busy-wait
@@ -35,14 +43,46 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import pathlib
+import random
 import re
+import statistics
+import sys
 import tempfile
+import threading
 import time
 
+import zenoh
+
+from services.bus import (
+    LOOP_RX_THREADS,
+    Channel,
+    Command,
+    Measurement,
+    add_zenoh_arguments,
+    config_from_args,
+    decode,
+    drive_key,
+    encode,
+    open_session,
+)
 from services.runtime.artefacts import ArtefactUnavailable, ControllerRef, load_from_store
-from services.runtime.process import ENV_SWITCH_INTERVAL, Children, free_port, read_cpu_latency_target
+from services.runtime.controller import build_controller
+from services.runtime.process import (
+    ENV_SWITCH_INTERVAL,
+    Children,
+    LatencyHistogram,
+    add_process_arguments,
+    cpu_latency_request,
+    free_port,
+    printer,
+    process_usage,
+    read_cpu_latency_target,
+    stop_on_signals,
+    tune_process,
+)
 from services.synthesis._settings import DEFAULT_STORE
 from tests.integration.loop import compile_store
 
@@ -50,6 +90,8 @@ TARGET_LOCKSTEP_RATE = 5000.0
 TARGET_MISS_FRACTION = 1e-3
 TARGET_P99_S = 300e-6
 LOCKSTEP_S = (5.0, 0.5)  # simulated seconds: full, quick
+#: The drive's speed-loop period (services.plants), the 2 kHz of the targets.
+T_S = 0.5e-3
 REALTIME_S = (60.0, 2.0)  # wall-clock seconds per variant: full, quick
 SHIPPED = "paper-a-empsc@latest"
 DRIVE = "bench"
@@ -78,6 +120,25 @@ LOCKSTEP_VARIANTS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     ),
 }
 QUICK_LOCKSTEP = ("with truth", "with truth, no CPU-latency request", "with truth, direct callbacks")
+#: name -> options of both peers of the bus-alone ping-pong: the transports, and the options of the
+#: fastest lockstep rows so far.
+BUS_VARIANTS: dict[str, tuple[str, ...]] = {
+    "default transport": (),
+    "low-latency transport": (LOW_LATENCY,),
+    "direct callbacks": DIRECT,
+    "SCHED_FIFO, low-latency": ("--rt-priority", RT_PRIORITY, LOW_LATENCY),
+}
+#: Round trips of each ping-pong, full and quick: as many as the periods of a lockstep run.
+BUS_ROUND_TRIPS = tuple(round(s / T_S) for s in LOCKSTEP_S)
+#: The ping stops when a round trip takes longer than this (s): on loopback, one has been lost.
+BUS_STALL_S = 5.0
+#: How often the ping repeats its first measurement until the echo's subscription has reached it (s).
+BUS_HELLO_S = 0.02
+#: The synthetic measurements: a drive near 2000 rpm (rad/s), the spread of its speed and currents
+#: (rad/s, A); their floats print at full length, as a drive's do.
+BUS_OMEGA = 209.44
+BUS_OMEGA_SPREAD = 0.5
+BUS_CURRENT_SPREAD = 0.5
 #: name -> (emulator options, runtime options, environment of both). Two cores here: the emulator on
 #: CPU 0, the runtime on CPU 1. The last variant shortens Python's GIL switch interval from 5 ms to
 #: 0.1 ms in both nodes.
@@ -129,9 +190,11 @@ def _controller(scratch: pathlib.Path) -> tuple[pathlib.Path, str]:
 
 
 def _summary(children: Children, name: str) -> dict:
+    """The JSON of the child's last words, ``<name>: done {...}`` (the emulator, a ping-pong peer)."""
+    prefix = f"{name}: done "
     for line in children.output(name).splitlines():
-        if line.startswith("emulator: done "):
-            return json.loads(line.removeprefix("emulator: done "))
+        if line.startswith(prefix):
+            return json.loads(line.removeprefix(prefix))
     raise RuntimeError(f"{name} printed no summary:\n{children.output(name)[-2000:]}")
 
 
@@ -281,6 +344,201 @@ def _realtime(
     }
 
 
+def _measurement(k: int, rng: random.Random) -> Measurement:
+    return Measurement(
+        seq=k,
+        t=k * T_S,
+        theta_e=rng.uniform(0.0, 2 * math.pi),
+        omega_m=rng.gauss(BUS_OMEGA, BUS_OMEGA_SPREAD),
+        i_dq=(rng.gauss(0.0, BUS_CURRENT_SPREAD), rng.gauss(0.0, BUS_CURRENT_SPREAD)),
+    )
+
+
+def _controller_answer_s(store: pathlib.Path, controller: str, count: int) -> float:
+    """Median time (s) of the runtime's controller answering a measurement, in this process: the part
+    of a lockstep period that the bus-alone echo leaves out."""
+    answer = build_controller(load_from_store(store, ControllerRef.parse(controller))).answer
+    rng = random.Random(0)
+    times = []
+    for k in range(count):
+        m = _measurement(k, rng)
+        started = time.perf_counter_ns()
+        answer(m, BUS_OMEGA)
+        times.append(time.perf_counter_ns() - started)
+    return statistics.median(times) * 1e-9
+
+
+def _loop_publisher(session: zenoh.Session, channel: Channel) -> zenoh.Publisher:
+    """A publisher declared as the nodes declare their measurement and command publishers."""
+    return session.declare_publisher(
+        drive_key(DRIVE, channel),
+        congestion_control=zenoh.CongestionControl.BLOCK,
+        priority=zenoh.Priority.REAL_TIME,
+    )
+
+
+def _loop_subscriber(session: zenoh.Session, channel: Channel, callback, handler: str) -> zenoh.Subscriber:
+    """A subscriber with the nodes' callback handlers ("direct": on Zenoh's receiving thread)."""
+    return session.declare_subscriber(
+        drive_key(DRIVE, channel), zenoh.handlers.Callback(callback, indirect=handler != "direct")
+    )
+
+
+class _Ping:
+    """The emulator's share of a lockstep period without the physics: measurement k+1 goes out from the
+    callback of the command answering k, as in services.emulator.node's lockstep."""
+
+    def __init__(self, session: zenoh.Session, round_trips: int, handler: str) -> None:
+        self.round_trips = round_trips
+        self.k = 0  # the measurement awaiting its command; 0 is the hello, not timed
+        self.latencies = LatencyHistogram()
+        self.measurement_bytes = self.command_bytes = 0
+        self.hello = threading.Event()
+        self.done = threading.Event()
+        self._rng = random.Random(0)
+        self._published_at = 0
+        self._publisher = _loop_publisher(session, Channel.MEASUREMENT)
+        self._subscriber = _loop_subscriber(session, Channel.COMMAND, self._on_command, handler)
+
+    def publish(self, k: int) -> None:
+        data = encode(_measurement(k, self._rng))
+        self.measurement_bytes += len(data)
+        self._published_at = time.perf_counter_ns()
+        self._publisher.put(data)
+
+    def _on_command(self, sample: zenoh.Sample) -> None:
+        received = time.perf_counter_ns()
+        data = sample.payload.to_bytes()
+        command = decode(data, Command)
+        if command.measurement_seq != self.k:
+            return  # a late answer to a repeated hello
+        if self.k == 0:
+            self.hello.set()
+            return
+        self.latencies.add(received - self._published_at)
+        self.command_bytes += len(data)
+        if self.k == self.round_trips:
+            self.done.set()
+            return
+        self.k += 1
+        self.publish(self.k)
+
+    def run(self, stop: threading.Event) -> dict:
+        """Say hello until the echo answers, then the round trips; stops at a stall or a signal."""
+        deadline = time.monotonic() + READY_TIMEOUT_S
+        while not self.hello.is_set():
+            if stop.is_set() or time.monotonic() > deadline:
+                return {"round_trips": 0, "completed": False, "why": "no answer to the hello"}
+            self.publish(0)
+            self.hello.wait(BUS_HELLO_S)
+        self.measurement_bytes = 0
+        usage = process_usage()
+        started = time.perf_counter()
+        self.k = 1
+        self.publish(1)
+        seen, why = 0, ""
+        while not self.done.wait(BUS_STALL_S):
+            if stop.is_set() or self.k == seen:
+                why = "stopped by signal" if stop.is_set() else f"no answer to measurement {self.k}"
+                break
+            seen = self.k
+        wall_s = time.perf_counter() - started
+        cpu_s, switches = process_usage()
+        self._subscriber.undeclare()
+        timed = self.latencies.count
+        p50, p99 = self.latencies.percentiles()
+        return {
+            "round_trips": timed,
+            "completed": not why,
+            "why": why,
+            "wall_s": wall_s,
+            "p50_s": p50,
+            "p99_s": p99,
+            "measurement_bytes": self.measurement_bytes / max(self.k, 1),
+            "command_bytes": self.command_bytes / max(timed, 1),
+            "cpu_s": cpu_s - usage[0],
+            "context_switches": switches - usage[1],
+        }
+
+
+def _echo(session: zenoh.Session, controller: str, handler: str, stop: threading.Event, report) -> dict:
+    """The runtime's share of a period without the controller: decode the measurement, answer it."""
+    publisher = _loop_publisher(session, Channel.COMMAND)
+    answered = 0
+
+    def on_measurement(sample: zenoh.Sample) -> None:
+        nonlocal answered
+        m = decode(sample.payload.to_bytes(), Measurement)
+        command = Command(
+            seq=answered,
+            t=m.t,
+            measurement_seq=m.seq,
+            i_q_ref=m.i_dq[1],
+            omega_ref=m.omega_m,
+            controller=controller,
+        )
+        publisher.put(encode(command))
+        answered += 1
+
+    subscriber = _loop_subscriber(session, Channel.MEASUREMENT, on_measurement, handler)
+    usage = process_usage()
+    report("echo: ready")
+    # the orchestrator stops it; the bound keeps an orphan from running on
+    stop.wait(RUN_TIMEOUT_S)
+    cpu_s, switches = process_usage()
+    subscriber.undeclare()
+    return {"answered": answered, "cpu_s": cpu_s - usage[0], "context_switches": switches - usage[1]}
+
+
+def _bus_peer(args: argparse.Namespace) -> int:
+    """One peer of the ping-pong, in a process set up as the nodes set theirs up
+    (services/emulator/commands.py, services/runtime/commands.py)."""
+    report = printer()
+    tune_process(args, report)
+    stop = stop_on_signals()
+    with cpu_latency_request(args, report) as request, open_session(config_from_args(args)) as session:
+        if args.role == "ping":
+            summary = _Ping(session, args.round_trips, args.handler).run(stop)
+        else:
+            summary = _echo(session, args.controller, args.handler, stop, report)
+        summary["cpu_latency_held"] = request.held
+    report(f"{args.role}: done {json.dumps(summary)}")
+    return 0 if summary.get("completed", True) else 1
+
+
+def _bus_alone(folder: pathlib.Path, controller: str, round_trips: int, options: tuple[str, ...]) -> dict:
+    """The ping-pong between two processes; both are stopped whatever happens."""
+    children = Children(folder)
+    target_before = _target_in_force()
+    common = ("--zenoh-port", str(free_port()), *options)
+    peer = ("tests.benchmarks.bench_loop", "bus-peer")
+    try:
+        children.start("echo", *peer, "echo", "--controller", controller, *common)
+        children.wait_for_line("echo", "ready", READY_TIMEOUT_S)
+        children.start("ping", *peer, "ping", "--round-trips", str(round_trips), *common)
+        children.children["ping"].wait(timeout=RUN_TIMEOUT_S)
+        children.stop("echo")
+        ping, echo = _summary(children, "ping"), _summary(children, "echo")
+    finally:
+        children.stop_all()
+    if not ping["completed"]:
+        raise RuntimeError(f"bus alone {options}: {ping['why']} after {ping['round_trips']} round trips")
+    n = ping["round_trips"]
+    return {
+        "round_trips": n,
+        "wall_s": ping["wall_s"],
+        "round_trips_per_s": n / ping["wall_s"],
+        "round_trip_p50_s": ping["p50_s"],
+        "round_trip_p99_s": ping["p99_s"],
+        "measurement_bytes": ping["measurement_bytes"],
+        "command_bytes": ping["command_bytes"],
+        "cpu_latency_held": {"ping": ping["cpu_latency_held"], "echo": echo["cpu_latency_held"]},
+        "cpu_latency_target_before_us": target_before,
+        "cpu_per_period_s": {"ping": ping["cpu_s"] / n, "echo": echo["cpu_s"] / n},
+        "switches_per_period": {"ping": ping["context_switches"] / n, "echo": echo["context_switches"] / n},
+    }
+
+
 def main(quick: bool = False, lockstep_only: bool = False) -> dict:
     """Run every measurement (lockstep alone with ``lockstep_only``), print a table, return the numbers."""
     lockstep_s, realtime_s = LOCKSTEP_S[quick], REALTIME_S[quick]
@@ -292,6 +550,7 @@ def main(quick: bool = False, lockstep_only: bool = False) -> dict:
             "controller": controller,
             "load_average_before": os.getloadavg(),
             "lockstep": {},
+            "bus_alone": {},
             "realtime": {},
         }
         lockstep = {k: v for k, v in LOCKSTEP_VARIANTS.items() if not quick or k in QUICK_LOCKSTEP}
@@ -299,6 +558,11 @@ def main(quick: bool = False, lockstep_only: bool = False) -> dict:
             folder = scratch / f"lockstep-{index}"
             results["lockstep"][name] = _lockstep(folder, store, controller, lockstep_s, variant)
             print(f"lockstep {name}: {json.dumps(results['lockstep'][name])}", flush=True)
+        for index, (name, options) in enumerate(BUS_VARIANTS.items()):
+            folder = scratch / f"bus-{index}"
+            results["bus_alone"][name] = _bus_alone(folder, controller, BUS_ROUND_TRIPS[quick], options)
+            print(f"bus alone {name}: {json.dumps(results['bus_alone'][name])}", flush=True)
+        results["controller_answer_s"] = _controller_answer_s(store, controller, BUS_ROUND_TRIPS[quick])
         variants = {
             k: v for k, v in VARIANTS.items() if not lockstep_only and (not quick or k in QUICK_VARIANTS)
         }
@@ -310,8 +574,20 @@ def main(quick: bool = False, lockstep_only: bool = False) -> dict:
     results["load_average_after"] = os.getloadavg()
     best = max(r["periods_per_s"] for r in results["lockstep"].values())
     rt = results["realtime"]
+    bus_best = max(r["round_trips_per_s"] for r in results["bus_alone"].values())
+    # a lockstep period holds a round trip, a drive step and the controller's answer one after another
+    step_s = min(r["physics_share"] / r["periods_per_s"] for r in results["lockstep"].values())
+    answer_s = results["controller_answer_s"]
     results["targets"] = {
-        "lockstep_rate": {"target": TARGET_LOCKSTEP_RATE, "best": best, "met": best >= TARGET_LOCKSTEP_RATE},
+        "lockstep_rate": {
+            "target": TARGET_LOCKSTEP_RATE,
+            "best": best,
+            "met": best >= TARGET_LOCKSTEP_RATE,
+            "bus_alone_best": bus_best,
+            "drive_step_s": step_s,
+            "controller_answer_s": answer_s,
+            "ceiling": 1.0 / (1.0 / bus_best + step_s + answer_s),
+        },
     }
     if rt:
         results["targets"]["realtime_missed_fraction"] = {
@@ -334,12 +610,10 @@ def _us(value: float | None) -> str:
 
 
 def _cost(r: dict) -> str:
-    """CPU µs and context switches per period, emulator / runtime."""
-    cpu, switches = r["cpu_per_period_s"], r["switches_per_period"]
-    return (
-        f"{cpu['emulator'] * 1e6:.0f}/{cpu['runtime'] * 1e6:.0f} "
-        f"{switches['emulator']:.1f}/{switches['runtime']:.1f}"
-    )
+    """CPU µs and context switches per period of each process (emulator / runtime, or ping / echo)."""
+    cpu = "/".join(f"{v * 1e6:.0f}" for v in r["cpu_per_period_s"].values())
+    switches = "/".join(f"{v:.1f}" for v in r["switches_per_period"].values())
+    return f"{cpu} {switches}"
 
 
 def _request(r: dict) -> str:
@@ -366,6 +640,17 @@ def _print_table(results: dict) -> None:
             f"{_cost(r):>17} {_request(r):>14}"
         )
     print(
+        f"\n{'bus alone: ping-pong, no physics':<34} {'trips/s':>10} {'bytes m/c':>12} {'':>8} "
+        f"{'rt p50 µs':>10} {'rt p99 µs':>10} {'cpu µs, switches':>17} {'request':>14}"
+    )
+    for name, r in results["bus_alone"].items():
+        print(
+            f"{name:<34} {r['round_trips_per_s']:>10.0f} "
+            f"{r['measurement_bytes']:>6.0f}/{r['command_bytes']:<5.0f} {'':>8} "
+            f"{_us(r['round_trip_p50_s']):>10} {_us(r['round_trip_p99_s']):>10} "
+            f"{_cost(r):>17} {_request(r):>14}"
+        )
+    print(
         f"\n{'realtime, T_s = 0.5 ms':<34} {'periods/s':>10} {'missed':>8} {'overrun':>8} {'p50 µs':>8} "
         f"{'p99 µs':>8} {'rt p99 µs':>10} {'cpu µs, switches':>17} {'request':>14}"
     )
@@ -376,15 +661,37 @@ def _print_table(results: dict) -> None:
             f"{_us(r['latency_p50_s']):>8} {_us(r['latency_p99_s']):>8} "
             f"{_us(r['runtime_compute_p99_s']):>10} {_cost(r):>17} {_request(r):>14}"
         )
-    print("cpu µs, switches: CPU time and context switches per period, emulator/runtime (every thread)")
-    print("request: which nodes held the CPU-latency request (e, r) / the target in force before, µs\n")
+    print(
+        "cpu µs, switches: CPU time and context switches per period (round trip), emulator/runtime "
+        "(ping/echo), every thread"
+    )
+    print("request: which processes held the CPU-latency request / the target in force before, µs\n")
     for key, t in results["targets"].items():
-        print(f"{key}: best {t['best']:.4g} against {t['target']:.4g}: {'met' if t['met'] else 'MISSED'}")
+        verdict = "met" if t["met"] else "MISSED"
+        ceiling = (
+            f" (bus alone {t['bus_alone_best']:.0f} round trips/s; with the {_us(t['drive_step_s'])} µs "
+            f"drive step and the {_us(t['controller_answer_s'])} µs controller, "
+            f"at most {t['ceiling']:.0f} periods/s)"
+            if "ceiling" in t
+            else ""
+        )
+        print(f"{key}: best {t['best']:.4g} against {t['target']:.4g}: {verdict}{ceiling}")
 
 
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="short runs: a smoke test")
     parser.add_argument("--lockstep-only", action="store_true", help="skip the realtime runs")
+    # the benchmark starts its ping-pong peers as `bus-peer ping|echo`
+    peers = parser.add_subparsers(dest="command")
+    peer = peers.add_parser("bus-peer", help="one peer of the bus-alone ping-pong")
+    peer.add_argument("role", choices=("ping", "echo"))
+    peer.add_argument("--round-trips", type=int, default=BUS_ROUND_TRIPS[0], help="ping: how many")
+    peer.add_argument("--controller", default=SHIPPED, help="echo: the label its commands carry")
+    peer.add_argument("--handler", choices=("callback", "direct"), default="callback", help="as the nodes'")
+    add_process_arguments(peer.add_argument_group("process, as the nodes'"))
+    add_zenoh_arguments(peer, rx_threads=LOOP_RX_THREADS)
     args = parser.parse_args()
+    if args.command == "bus-peer":
+        sys.exit(_bus_peer(args))
     main(quick=args.quick, lockstep_only=args.lockstep_only)

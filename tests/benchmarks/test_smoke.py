@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from tests.benchmarks import ppopt_available
+from tests.benchmarks.bench_loop import BUS_ROUND_TRIPS, BUS_VARIANTS
 from tests.benchmarks.run_all import benchmark_names, load
 
 #: Max relative error of a solution against piqp in the quick runs.
@@ -83,5 +84,18 @@ def _check_point_qp(result: dict) -> None:
         assert row["optimal"] + row["infeasible"] + row["unsettled"] == summary["points_per_problem"], row
 
 
+def _check_loop(result: dict) -> None:
+    assert result["lockstep"] and result["realtime"]
+    bus = result["bus_alone"]
+    assert set(bus) == set(BUS_VARIANTS), bus
+    for name, row in bus.items():
+        assert row["round_trips"] == BUS_ROUND_TRIPS[1], (name, row)
+        assert row["round_trips_per_s"] > 0 and row["measurement_bytes"] > 0 and row["command_bytes"] > 0
+        assert 0 < row["round_trip_p50_s"] <= row["round_trip_p99_s"], (name, row)
+    rate = result["targets"]["lockstep_rate"]
+    assert rate["bus_alone_best"] == max(row["round_trips_per_s"] for row in bus.values())
+    assert result["controller_answer_s"] > 0 and 0 < rate["ceiling"] < rate["bus_alone_best"]
+
+
 CHECKS = {"mpqp1": _check_mpqp1, "empsc": _check_empsc, "online_eval": _check_online_eval,
-          "point_qp": _check_point_qp}
+          "point_qp": _check_point_qp, "loop": _check_loop}
