@@ -136,13 +136,14 @@ def facets(A: np.ndarray, b: np.ndarray, candidates: np.ndarray | None = None) -
 def facets_by_ascent(A: np.ndarray, b: np.ndarray, center: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The facets of a bounded polytope {θ : A θ ≤ b} (unit-norm rows) with a strict interior point c.
 
-    Returns the facets' row indices (ascending) and one point in the relative interior of each.
+    Returns the facets' row indices (ascending) and one point in the relative interior of each (all
+    other rows strict; :func:`facet_centre` moves it inwards).
     Row i is a facet when  max a_iᵀθ  over the other rows exceeds b_i by more than ``REDUNDANCY_TOL``;
     rows are tested in turn and a redundant one leaves the system, so that of two rows on one facet one stays.
-    That LP is decided by a primal active-set ascent from c (compiled, see :func:`_ascend`), which stops
-    as soon as row i is cut and warm-starts from the last optimal vertex, which is feasible for every LP
-    of the polytope. A ray from c along a_i first meets a row that is a facet, so those rows need no
-    ascent. Each facet's point, the analytic centre within its hyperplane, steers the step across.
+    That LP is decided by a primal active-set ascent (compiled, see :func:`_ascend`), which stops as soon
+    as row i is cut and starts from whichever earlier LP's optimum (or c) reaches furthest along a_i:
+    those optima are feasible for every LP of the polytope. A ray from c along a_i first meets a row
+    that is a facet, so those rows need no ascent.
     Rows on which the ascent fails (degenerate or iteration limit) are settled by :func:`facets`.
     """
     beta = b - A @ center
@@ -152,7 +153,7 @@ def facets_by_ascent(A: np.ndarray, b: np.ndarray, center: np.ndarray) -> tuple[
     status, points = _irredundant(A, beta, REDUNDANCY_TOL, _RADIUS_CAP,
                                   FACET_ASCENT_ITERATIONS_PER_ROW * A.shape[0] + FACET_ASCENT_ITERATIONS)
     rows = np.flatnonzero(status == 1)
-    points = center + _facet_centres(A, beta, rows, points, FACET_CENTRE_ITERATIONS)[rows]
+    points = center + points[rows]
     failed = np.flatnonzero(status < 0)
     if failed.size:
         more_rows, more_points = _as_arrays(facets(A, b, failed), A.shape[1])
@@ -165,6 +166,14 @@ def _as_arrays(found: list[Facet], n: int) -> tuple[np.ndarray, np.ndarray]:
     """Row indices and points of a list of facets."""
     return (np.array([f.row for f in found], dtype=int),
             np.array([f.point for f in found]).reshape(len(found), n))
+
+
+def facet_centre(A: np.ndarray, b: np.ndarray, row: int, point: np.ndarray) -> np.ndarray:
+    """A point of facet ``row`` of {θ : A θ ≤ b} (its rows all facets) moved from ``point``, in the
+    facet's relative interior, towards the facet's analytic centre within its hyperplane: the step
+    across the facet starts there, away from the facet's own boundary. Damped Newton steps
+    (``FACET_CENTRE_ITERATIONS``) on the barrier of the other rows, with row ``row`` held as an equality."""
+    return _newton_centre(A, b, np.arange(b.size), row, kernel_array(point), FACET_CENTRE_ITERATIONS)
 
 
 def region_rows(
@@ -552,15 +561,6 @@ def _newton_centre(A, beta, rows, on, y, iterations):
         if decrease < FACET_NEWTON_DECREMENT:
             break
     return y
-
-
-@numba.njit(cache=True)
-def _facet_centres(A, beta, rows, points, iterations):
-    """Each facet's point moved towards the analytic centre of the facet (within its hyperplane)."""
-    centres = points.copy()
-    for j in rows:
-        centres[j] = _newton_centre(A, beta, rows, j, points[j], iterations)
-    return centres
 
 
 @numba.njit(cache=True)

@@ -315,11 +315,12 @@ class _Explorer:
     def _cross(self, number: int, row: int) -> None:
         region = self.regions[number]
         normal = region.A[row]
-        point = self._facet_points[number][row]
         kind, index = int(region.kind[row]), int(region.index[row])
         if kind == 2:
             self.boundary.append((normal, float(region.b[row])))
             return
+        # Only the facets crossed (about one in six: the rest lead back into a known region) are centred.
+        point = polytope.facet_centre(region.A, region.b, row, self._facet_points[number][row])
         active = set(region.law.active)
         guess = tuple(sorted(active | {index})) if kind == 0 else tuple(sorted(active - {index}))
         opposite = self._opposite_planes[number][row]
@@ -345,10 +346,23 @@ class _Explorer:
                 return
             if self._contains(neighbour, point, tol=_TOUCH_TOL):
                 self._skip_way_back(neighbour, opposite, number)
+                if self.regions[neighbour].law.active != guess:
+                    self._build_sliver(guess, point, independent=kind == 1)
                 return
         # The neighbour found at the smallest step still does not reach the facet: a sliver thinner
         # than that step lies between. It is found only if another facet or the coverage pass leads
         # into it; such slivers are why a region count can differ from another solver's.
+
+    def _build_sliver(self, guess: tuple[int, ...], point: np.ndarray, independent: bool) -> None:
+        """Build the combinatorial neighbour ``guess`` of a facet when its law holds at the facet point,
+        though the step across found another region touching that point: the guess may be a sliver
+        thinner than the step (MPQP1 #1: one 3.7e-7 wide), whose full dimension the Chebyshev LP
+        decides. A guess that holds only at points off the facet is not adjacent there."""
+        if guess in self.seen or not (independent or self.algebra.independent(guess)):
+            return
+        law = self.algebra.law(guess)
+        if polytope.max_violation(law.rows_A, law.rows_b, point) <= MEMBERSHIP_TOL:
+            self._build(guess, law=law)
 
     def _skip_way_back(self, neighbour: int, plane: bytes, number: int) -> None:
         """Mark the neighbour's facets on ``plane`` whose points region ``number`` contains: crossing them
