@@ -144,8 +144,13 @@ def _partition_values(law: Any, points: np.ndarray) -> np.ndarray:
     return values
 
 
+#: Region limit of the benchmark's solves, far above SolverSettings' default (10⁵): the MPQP1 targets
+#: are times, and its largest problems were still unfinished at 97 000 regions.
+BENCH_MAX_REGIONS = 2_000_000
+
+
 def ours_job(problem: dict, points: np.ndarray, time_limit: float, outputs: Sequence[int] | None = None,
-             max_regions: int = 100_000, centres: int = 0) -> dict:
+             max_regions: int = BENCH_MAX_REGIONS, centres: int = 0) -> dict:
     """``services.explicit.solve`` timed (the partition), then its regions evaluated at ``points`` by
     brute-force location (and, with ``centres`` > 0, at up to that many region Chebyshev centres,
     returned as ``centre_points``/``centre_values``). The search tree is left to :func:`ours_tree_job`."""
