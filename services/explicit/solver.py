@@ -96,29 +96,59 @@ def _rounded_planes(A: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 class _RowStore:
-    """The rows of every region found so far, in buffers that grow geometrically (amortised O(1) append)."""
+    """The rows of every region found so far, region after region, in buffers that grow geometrically
+    (amortised O(1) append); region r's rows end (exclusive) at ``ends[r]``."""
 
     def __init__(self, ntheta: int) -> None:
         self._A = np.empty((256, ntheta))
         self._b = np.empty(256)
-        self._owner = np.empty(256, dtype=int)
+        self._ends = np.empty(64, dtype=np.int64)
         self._size = 0
+        self._regions = 0
 
-    def append(self, A: np.ndarray, b: np.ndarray, owner: int) -> None:
+    def append(self, A: np.ndarray, b: np.ndarray) -> None:
         end = self._size + b.size
         if end > self._b.size:
             capacity = max(2 * self._b.size, end)
             self._A = np.resize(self._A, (capacity, self._A.shape[1]))
             self._b = np.resize(self._b, capacity)
-            self._owner = np.resize(self._owner, capacity)
+        if self._regions == self._ends.size:
+            self._ends = np.resize(self._ends, 2 * self._ends.size)
         self._A[self._size:end] = A
         self._b[self._size:end] = b
-        self._owner[self._size:end] = owner
+        self._ends[self._regions] = end
         self._size = end
+        self._regions += 1
 
     def view(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        n = self._size
-        return self._A[:n], self._b[:n], self._owner[:n]
+        return self._A[:self._size], self._b[:self._size], self._ends[:self._regions]
+
+    def first_containing(self, s: np.ndarray, tol: float) -> int | None:
+        """The first region (in the order found) whose rows s violates by at most ``tol``, or None."""
+        A, b, ends = self.view()
+        found = _first_containing(A, b, ends, s, tol)
+        return None if found < 0 else int(found)
+
+
+@numba.njit(cache=True)
+def _first_containing(A: np.ndarray, b: np.ndarray, ends: np.ndarray, s: np.ndarray, tol: float) -> int:
+    """Kernel of :meth:`_RowStore.first_containing` (−1 for none). A region is left at its first violated
+    row, which for most regions is among the first: ~10x fewer products than testing every row of
+    every region (MPQP1 #24: 10 % of the exploration at 10⁵ regions)."""
+    start = 0
+    for r in range(ends.size):
+        inside = True
+        for i in range(start, ends[r]):
+            acc = -b[i]
+            for c in range(s.size):
+                acc += A[i, c] * s[c]
+            if acc > tol:
+                inside = False
+                break
+        if inside:
+            return r
+        start = ends[r]
+    return -1
 
 
 @dataclass
@@ -178,12 +208,7 @@ class _Explorer:
 
     # -- point location among the regions found so far ----------------------------------------
     def _locate(self, s: np.ndarray, tol: float = MEMBERSHIP_TOL) -> int | None:
-        if not self.regions:
-            return None
-        A, b, owner = self.rows.view()
-        violated = np.bincount(owner, weights=(A @ s > b + tol), minlength=len(self.regions))
-        inside = np.flatnonzero(violated == 0)
-        return int(inside[0]) if inside.size else None
+        return self.rows.first_containing(s, tol)
 
     def _in_parameter_set(self, s: np.ndarray) -> bool:
         return polytope.max_violation(self.P, self.p, s) <= MEMBERSHIP_TOL
@@ -224,7 +249,7 @@ class _Explorer:
         region = _Region(law, A[rows], b[rows], kind[rows], index[rows], center, radius)
         self.regions.append(region)
         number = len(self.regions) - 1
-        self.rows.append(region.A, region.b, number)
+        self.rows.append(region.A, region.b)
         self.region_of_active[active] = number
         self.regions_of_law.setdefault(key, []).append(number)
         self._facet_points[number] = facet_points
@@ -442,9 +467,8 @@ class _Explorer:
         entries, each against the samples still uncovered: most samples fall in the few largest regions
         and then drop out, so the many small regions meet only the rest.
         """
-        A, b, owner = self.rows.view()
-        starts = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])
-        ends = np.r_[starts[1:], b.size]
+        A, b, ends = self.rows.view()
+        starts = np.r_[0, ends[:-1]]
         covered = np.zeros(samples.shape[0], dtype=bool)
         remaining = np.arange(samples.shape[0])
         order = np.argsort([-r.radius for r in self.regions], kind="stable")
