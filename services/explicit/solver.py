@@ -44,6 +44,8 @@ _COVERAGE_SAMPLES_PER_DIM = 400
 #: Row × sample entries tested at once in the coverage pass: bounds its memory, and small enough that
 #: the samples a group covers leave the test of the next.
 _COVER_BLOCK_ENTRIES = 500_000
+#: How far (scaled units) a recorded boundary facet of 𝓕 may lie inside 𝓕's support and still be one.
+_SUPPORT_SLACK = 1e3 * MEMBERSHIP_TOL
 #: What ``_region_at`` answers for a point where the QP has no feasible z.
 _INFEASIBLE = -1
 #: Perturbed tries from a point whose identified active set gives a lower-dimensional region.
@@ -193,7 +195,7 @@ class _Explorer:
         self._rows_of_plane: dict[int, dict[bytes, list[int]]] = {}
         # Facets (region, row) whose crossing would only lead back into a region already known.
         self._crossed: set[tuple[int, int]] = set()
-        self._support_verdicts: dict[tuple[bytes, float], bool] = {}
+        self._support_offsets: dict[tuple[bytes, float], float | None] = {}
 
     # -- limits and progress -------------------------------------------------------------------
     def _check_limits(self) -> None:
@@ -511,28 +513,38 @@ class _Explorer:
         """𝓕 = {s : A_𝓕 s ≤ b_𝓕}: the parameter set and the boundary facets found so far, deduplicated.
 
         A facet is recorded as a boundary when the step across it lands where the QP is infeasible,
-        but near a corner of 𝓕 that step can leave 𝓕 through another face. Each candidate is therefore
-        kept only if it supports 𝓕, by the LP  max aᵀs  s.t.  A z − B s ≤ b,  P s ≤ p  ≤  c.
+        but near a corner of 𝓕 that step can leave 𝓕 through another face. Each candidate aᵀs ≤ c is
+        therefore kept only if it supports 𝓕: the LP  h = max aᵀs  s.t.  A z − B s ≤ b,  P s ≤ p  has
+        h ≤ c + ``_SUPPORT_SLACK``. It is kept as aᵀs ≤ max(c, h), so that no feasible s is cut off
+        (MPQP1 #5: the centres of two regions, of radius 3e-7 and 1e-6, lay 1.4e-7 and 5.6e-8 beyond
+        the recorded facets).
         """
-        A = np.vstack([self.P] + [a[None, :] for a, _ in self.boundary])
-        b = np.concatenate([self.p, np.array([c for _, c in self.boundary])])
-        keep = polytope.unique_rows(A, b)
-        supporting = [i for i in keep if i < self.p.size or self._supports(A[i], b[i])]
-        return A[supporting], b[supporting]
+        A, b = self.P, self.p
+        if self.boundary:
+            A_c = np.array([a for a, _ in self.boundary])
+            c = np.array([c for _, c in self.boundary])
+            # The loosest record of each normal decides, and only supports join the parameter set's
+            # rows: a tighter record that does not support 𝓕 must not displace a row that does.
+            offsets = [(i, self._support(A_c[i], c[i])) for i in polytope.unique_rows(A_c, -c)]
+            kept = [(i, offset) for i, offset in offsets if offset is not None]
+            A = np.vstack([A, A_c[[i for i, _ in kept]]])
+            b = np.concatenate([b, [offset for _, offset in kept]])
+        rows = polytope.unique_rows(A, b)
+        return A[rows], b[rows]
 
-    def _supports(self, a: np.ndarray, c: float) -> bool:
+    def _support(self, a: np.ndarray, c: float) -> float | None:
+        """max(c, h) for the support h of 𝓕 along a, or None when aᵀs ≤ c does not support 𝓕."""
         key = (a.tobytes(), c)
-        verdict = self._support_verdicts.get(key)
-        if verdict is None:
+        if key not in self._support_offsets:
             p = self.problem
             n = p.nz
             cost = np.r_[np.zeros(n), -a]
             A_ub = np.vstack([np.hstack([p.A, -p.B]), np.hstack([np.zeros((self.P.shape[0], n)), self.P])])
             x = linprog(cost, A_ub, np.concatenate([p.b, self.p]), np.full(cost.size, -np.inf),
                         np.full(cost.size, np.inf))
-            verdict = x is not None and float(a @ x[n:]) <= c + 1e3 * MEMBERSHIP_TOL
-            self._support_verdicts[key] = verdict
-        return verdict
+            h = None if x is None else float(a @ x[n:])
+            self._support_offsets[key] = None if h is None or h > c + _SUPPORT_SLACK else max(c, h)
+        return self._support_offsets[key]
 
 
 def solve(

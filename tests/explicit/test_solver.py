@@ -261,3 +261,23 @@ def test_region_rows_match_normalise_then_unique_rows(distinct: int, copies: int
     assert np.all(b_u - A_u @ centre >= radius - 1e-12)
     assert polytope.region_rows(A, np.r_[b[:-1], -1.0], P, p, None, 1e-8) is None
     assert polytope.region_rows(A, b, P, p, None, 1e-8)[4] is None  # no interior point: no centre
+
+
+def test_feasible_set_keeps_a_boundary_facet_at_the_support_of_the_feasible_set() -> None:
+    """A facet recorded slightly inside 𝓕 is kept at 𝓕's support (cutting off no feasible θ); one that
+    cuts 𝓕 by more than the slack is dropped. 𝓕 is θ₁ ≥ 0, θ₂ ≤ 2 in the box [−3, 3]²."""
+    from services.explicit._settings import SolverSettings
+    from services.explicit.solver import _Explorer
+
+    problem = MPQP([[2.0]], [0.0], [[0.0, 0.0]], [[1.0], [-1.0], [1.0]], [-1.0, 1.0, 1.0],
+                   [[1.0, 0.0], [0.0, 0.0], [0.0, -1.0]], [-3.0, -3.0], [3.0, 3.0])
+    scaled, _, _ = problem.scaled()
+    explorer = _Explorer(scaled, SolverSettings(), None)
+    explorer.boundary = [(np.array([-1.0, 0.0]), -1e-7), (np.array([0.0, 1.0]), 0.2)]
+    A, b = explorer.feasible_set()
+    # s = θ / 3: θ₁ ≥ 0 is −s₁ ≤ 0, recorded 1e-7 inside. θ₂ ≤ 2 is s₂ ≤ 2/3, recorded at 0.2, deep
+    # inside: dropped, and the box's s₂ ≤ 1 stays. The box's −s₁ ≤ 1 gives way to the tighter −s₁ ≤ 0.
+    rows = {tuple(a): offset for a, offset in zip(A.tolist(), b.tolist(), strict=True)}
+    assert rows.keys() == {(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)}
+    assert abs(rows[(-1.0, 0.0)]) < 1e-9
+    assert rows[(0.0, 1.0)] == rows[(1.0, 0.0)] == rows[(0.0, -1.0)] == 1.0
