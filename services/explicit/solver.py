@@ -135,8 +135,8 @@ class _RowStore:
 @numba.njit(cache=True)
 def _first_containing(A: np.ndarray, b: np.ndarray, ends: np.ndarray, s: np.ndarray, tol: float) -> int:
     """Kernel of :meth:`_RowStore.first_containing` (−1 for none). A region is left at its first violated
-    row, which for most regions is among the first: ~10x fewer products than testing every row of
-    every region (MPQP1 #24: 10 % of the exploration at 10⁵ regions)."""
+    row, for most regions one of its first, where a product with every row of every region had taken
+    10 % of MPQP1 #24's exploration at 10⁵ regions."""
     start = 0
     for r in range(ends.size):
         inside = True
