@@ -2,11 +2,13 @@
 
 For an active set 𝒜 with linearly independent rows A_𝒜 (LICQ) the KKT conditions
     H z + f + F θ + A_𝒜ᵀ λ = 0,      A_𝒜 z = b_𝒜 + B_𝒜 θ
-give, with M = A_𝒜 H⁻¹ A_𝒜ᵀ,
-    λ(θ) = −M⁻¹ (B_𝒜 + A_𝒜 H⁻¹ F) θ − M⁻¹ (b_𝒜 + A_𝒜 H⁻¹ f)  =  L θ + l,
-    z(θ) = −H⁻¹ (F + A_𝒜ᵀ L) θ − H⁻¹ (f + A_𝒜ᵀ l)            =  K θ + k,
+are linear in (z, λ) and θ: with the KKT matrix 𝒦 = [[H, A_𝒜ᵀ], [A_𝒜, 0]],
+    [K; L] = 𝒦⁻¹ [−F; B_𝒜],      [k; l] = 𝒦⁻¹ [−f; b_𝒜],      z(θ) = K θ + k,  λ(θ) = L θ + l,
 and the critical region is where the other rows stay feasible and the multipliers non-negative:
     (A_𝒩 K − B_𝒩) θ ≤ b_𝒩 − A_𝒩 k,      −L θ ≤ l.
+𝒦 is factored directly (LU with partial pivoting), not through the Schur complement A_𝒜 H⁻¹ A_𝒜ᵀ:
+forming that matrix squares the conditioning of nearly dependent active rows (MPQP1 #21, 𝒜 = {16, 17,
+19}: its condition number 6e10 left z off by 4e-5, while the KKT solve is exact to rounding).
 The value function is J*(θ) = ½ zᵀ H z + (f + F θ)ᵀ z evaluated on z(θ).
 """
 
@@ -16,7 +18,6 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
-import scipy.linalg
 import scipy.optimize
 
 from ._settings import ACTIVE_TOL, LICQ_TOL
@@ -45,18 +46,13 @@ class ActiveSetLaw:
 
 
 class ActiveSetAlgebra:
-    """Factorisations of H shared by every active set of one (scaled) problem."""
+    """The laws, LICQ tests and value functions of the active sets of one (scaled) problem."""
 
     def __init__(self, problem: MPQP) -> None:
         self.problem = problem
-        self._chol = scipy.linalg.cho_factor(problem.H)
-        self.Hinv_A = kernel_array(scipy.linalg.cho_solve(self._chol, problem.A.T))  # H⁻¹ Aᵀ, (nz, m)
-        self.Hinv_f = kernel_array(scipy.linalg.cho_solve(self._chol, problem.f))
-        self.Hinv_F = kernel_array(scipy.linalg.cho_solve(self._chol, problem.F))
-        # Every product of an active set's law is a slice of these: A H⁻¹ Aᵀ, A H⁻¹ F, A H⁻¹ f.
-        self._A_Hinv_A = kernel_array(problem.A @ self.Hinv_A)
-        self._A_Hinv_F = kernel_array(problem.A @ self.Hinv_F)
-        self._A_Hinv_f = kernel_array(problem.A @ self.Hinv_f)
+        self._H = kernel_array(problem.H)
+        self._f = kernel_array(problem.f)
+        self._F = kernel_array(problem.F)
         self._A = kernel_array(problem.A)
         self._B = kernel_array(problem.B)
         self._b = kernel_array(problem.b)
@@ -71,8 +67,8 @@ class ActiveSetAlgebra:
 
     def law(self, active: tuple[int, ...]) -> ActiveSetLaw:
         """Optimiser, multipliers and region inequalities of ``active`` (which must satisfy LICQ)."""
-        arrays = _law_arrays(np.array(active, dtype=np.int64), self.Hinv_F, self.Hinv_f, self.Hinv_A,
-                             self._A_Hinv_A, self._A_Hinv_F, self._A_Hinv_f, self._B, self._b)
+        arrays = _law_arrays(np.array(active, dtype=np.int64), self._H, self._f, self._F, self._A, self._B,
+                             self._b)
         return ActiveSetLaw(tuple(active), *arrays)
 
     def value_functions(self, K: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -112,49 +108,44 @@ class ActiveSetAlgebra:
 
 
 @numba.njit(cache=True)
-def _law_arrays(idx, Hinv_F, Hinv_f, Hinv_A, A_Hinv_A, A_Hinv_F, A_Hinv_f, B, b):
+def _law_arrays(idx, H, f, F, A, B, b):
     """(K, k, L, l, rows_A, rows_b, row_kind, row_index) of :class:`ActiveSetLaw` for the active rows
-    ``idx`` (ascending), compiled: the exploration builds one law per region and per failed guess, and
-    numpy's calls on these small matrices cost several times their arithmetic. With S = A H⁻¹ A_𝒜ᵀ the
-    primal rows are A_𝒩 K − B_𝒩 = −(A H⁻¹ F)_𝒩 − S_𝒩 L − B_𝒩 and b_𝒩 + (A H⁻¹ f)_𝒩 + S_𝒩 l."""
-    na, nt, nz = idx.size, B.shape[1], Hinv_F.shape[0]
+    ``idx`` (ascending), by one solve of the KKT system of the module docstring with nθ + 1 right-hand
+    sides; compiled, since the exploration builds one law per region and per failed guess, and
+    numpy's calls on these small matrices cost several times their arithmetic."""
+    na, nt, nz = idx.size, B.shape[1], H.shape[0]
     is_active = np.zeros(b.size, np.bool_)
     is_active[idx] = True
     inactive = np.flatnonzero(~is_active)
-    L = np.zeros((na, nt))
-    l = np.zeros(na)
-    if na:
-        M = np.empty((na, na))
-        R = np.empty((na, nt + 1))
-        for i in range(na):
-            for j in range(na):
-                M[i, j] = A_Hinv_A[idx[i], idx[j]]
-            for j in range(nt):
-                R[i, j] = B[idx[i], j] + A_Hinv_F[idx[i], j]
-            R[i, nt] = b[idx[i]] + A_Hinv_f[idx[i]]
-        X = np.linalg.solve(M, R)
-        L[:, :] = -X[:, :nt]
-        l[:] = -X[:, nt]
-    K = -Hinv_F.copy()
-    k = -Hinv_f.copy()
-    for c in range(nz):
-        for i in range(na):
-            weight = Hinv_A[c, idx[i]]
-            for j in range(nt):
-                K[c, j] -= weight * L[i, j]
-            k[c] -= weight * l[i]
+    size = nz + na
+    kkt = np.zeros((size, size))
+    rhs = np.zeros((size, nt + 1))
+    kkt[:nz, :nz] = H
+    rhs[:nz, :nt] = -F
+    rhs[:nz, nt] = -f
+    for i in range(na):
+        for c in range(nz):
+            kkt[c, nz + i] = A[idx[i], c]
+            kkt[nz + i, c] = A[idx[i], c]
+        rhs[nz + i, :nt] = B[idx[i]]
+        rhs[nz + i, nt] = b[idx[i]]
+    X = np.linalg.solve(kkt, rhs)
+    K = np.ascontiguousarray(X[:nz, :nt])
+    k = np.ascontiguousarray(X[:nz, nt])
+    L = np.ascontiguousarray(X[nz:, :nt])
+    l = np.ascontiguousarray(X[nz:, nt])
     rows_A = np.empty((inactive.size + na, nt))
     rows_b = np.empty(inactive.size + na)
     for r in range(inactive.size):
         row = inactive[r]
         for j in range(nt):
-            acc = -A_Hinv_F[row, j] - B[row, j]
-            for i in range(na):
-                acc -= A_Hinv_A[row, idx[i]] * L[i, j]
+            acc = -B[row, j]
+            for c in range(nz):
+                acc += A[row, c] * K[c, j]
             rows_A[r, j] = acc
-        acc = b[row] + A_Hinv_f[row]
-        for i in range(na):
-            acc += A_Hinv_A[row, idx[i]] * l[i]
+        acc = b[row]
+        for c in range(nz):
+            acc -= A[row, c] * k[c]
         rows_b[r] = acc
     for i in range(na):
         for j in range(nt):
