@@ -62,15 +62,11 @@ def normalise(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, boo
 def unique_rows(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Indices of the rows of a normalised system that remain once exact duplicates are dropped.
 
-    Of parallel rows with the same normal (equal to 12 decimals) the tightest is kept.
+    Of parallel rows with the same normal (equal to ``_UNIQUE_DECIMALS`` decimals) the tightest is kept,
+    the first of equally tight ones.
     """
-    order = np.argsort(b, kind="stable")
-    rounded = np.ascontiguousarray(np.round(A[order], _UNIQUE_DECIMALS) + 0.0)  # + 0.0 folds −0.0 into 0.0
-    # Each row's bytes as one opaque item: np.unique then compares whole rows, and its index of first
-    # occurrence in b-sorted order is the tightest row of each normal.
-    items = rounded.view(np.dtype((np.void, rounded.dtype.itemsize * rounded.shape[1]))).ravel()
-    _, first = np.unique(items, return_index=True)
-    return np.sort(order[first])
+    b = kernel_array(b)
+    return np.flatnonzero(_tightest_of_each_normal(kernel_array(A), b, np.ones(b.size, np.bool_)))
 
 
 def _free(n: int) -> np.ndarray:
@@ -251,10 +247,10 @@ def _add_row(A: np.ndarray, i: int, k: int, Q: np.ndarray, R: np.ndarray) -> boo
 
 
 @numba.njit(cache=True)
-def _ascend(A, beta, alive, j, cap, cut_tol, max_iter, y, W, k, Q, R, in_w, Ay, d, Ad, h, lam, factored):
+def _ascend(A, beta, alive, j, cap, cut_tol, max_iter, y, W, k, Q, R, in_w, Ay, d, Ad, h, lam):
     """Increase a_jᵀy over {A y ≤ β} (the ``alive`` rows) with row j relaxed to β_j + cap, from a feasible y
-    with tight rows W[:k]; ``factored`` when Q[:k], R[:k, :k] already orthonormalise W[:k] and Ay holds
-    A y (as an ascent leaves them), else they are computed here.
+    with tight rows W[:k], where Q[:k], R[:k, :k] orthonormalise W[:k] and Ay holds A y (as an ascent
+    leaves them); when W holds row j, which this LP relaxes, they are recomputed without it.
 
     The working set W holds linearly independent tight rows; the direction is a_j projected on their
     null space, and at a stationary point the row with the most negative multiplier is dropped (the
@@ -269,7 +265,7 @@ def _ascend(A, beta, alive, j, cap, cut_tol, max_iter, y, W, k, Q, R, in_w, Ay, 
         if W[r] != j:  # row j is relaxed in this LP, so it cannot be tight
             W[kept] = W[r]
             kept += 1
-    factored = factored and kept == k
+    factored = kept == k
     k = kept
     in_w[:] = False
     for r in range(k):
@@ -434,7 +430,7 @@ def _irredundant(A, beta, cut_tol, cap, max_iter):
         R[:] = starts_R[start]
         Ay[:] = starts_Ay[start]
         s, k = _ascend(A, beta, alive, j, cap, cut_tol, max_iter, y, W, starts_k[start], Q, R, in_w, Ay, d,
-                       Ad, h, lam, True)
+                       Ad, h, lam)
         status[j] = s
         alive[j] = s != 0
         if s == 1:
@@ -588,38 +584,7 @@ def _region_rows(A, b, P, p, start, inconsistent_tol):
         for c in range(n):
             stacked[i, c] /= norm
         bound[i] /= norm
-    rounded = np.empty((m, n))
-    # Equal rounded rows have equal weighted sums, so only rows of equal sums need comparing.
-    digest = np.empty(m)
-    for i in range(m):
-        total = 0.0
-        for c in range(n):
-            rounded[i, c] = round(stacked[i, c], _UNIQUE_DECIMALS)
-            total += rounded[i, c] * (1.0 + _DIGEST_WEIGHT * c)
-        digest[i] = total if live[i] else np.inf
-    order = np.argsort(digest)
-    # Of rows with one rounded normal the tightest stays, the first of equally tight ones.
-    keep = live.copy()
-    run = 0
-    while run < m and live[order[run]]:
-        run_end = run + 1
-        while run_end < m and digest[order[run_end]] == digest[order[run]]:
-            run_end += 1
-        for u in range(run, run_end):
-            i = order[u]
-            for v in range(run, run_end):
-                j = order[v]
-                if j == i or not (bound[j] < bound[i] or (bound[j] == bound[i] and j < i)):
-                    continue
-                same = True
-                for c in range(n):
-                    if rounded[i, c] != rounded[j, c]:
-                        same = False
-                        break
-                if same:
-                    keep[i] = False
-                    break
-        run = run_end
+    keep = _tightest_of_each_normal(stacked, bound, live)
     rows = np.flatnonzero(keep)
     A_u = stacked[rows]
     b_u = bound[rows]
@@ -631,3 +596,41 @@ def _region_rows(A, b, P, p, start, inconsistent_tol):
         return True, rows, A_u, b_u, reach, start, -np.inf
     centre = start + _newton_centre(A_u, beta, np.arange(rows.size), -1, np.zeros(n), _CENTRE_ITERATIONS)
     return True, rows, A_u, b_u, reach, centre, (b_u - A_u @ centre).min()
+
+
+@numba.njit(cache=True)
+def _tightest_of_each_normal(A, b, live):
+    """Kernel of :func:`unique_rows` over the ``live`` rows: whether each row stays (dead rows do not)."""
+    m, n = A.shape
+    rounded = np.empty((m, n))
+    # Equal rounded rows have equal weighted sums, so only rows of equal sums need comparing.
+    digest = np.empty(m)
+    for i in range(m):
+        total = 0.0
+        for c in range(n):
+            rounded[i, c] = round(A[i, c], _UNIQUE_DECIMALS)
+            total += rounded[i, c] * (1.0 + _DIGEST_WEIGHT * c)
+        digest[i] = total if live[i] else np.inf
+    order = np.argsort(digest)
+    keep = live.copy()
+    run = 0
+    while run < m and live[order[run]]:
+        run_end = run + 1
+        while run_end < m and digest[order[run_end]] == digest[order[run]]:
+            run_end += 1
+        for u in range(run, run_end):
+            i = order[u]
+            for v in range(run, run_end):
+                j = order[v]
+                if j == i or not (b[j] < b[i] or (b[j] == b[i] and j < i)):
+                    continue
+                same = True
+                for c in range(n):
+                    if rounded[i, c] != rounded[j, c]:
+                        same = False
+                        break
+                if same:
+                    keep[i] = False
+                    break
+        run = run_end
+    return keep
