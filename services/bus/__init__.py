@@ -31,7 +31,9 @@ from services.bus.sequence import Arrival, SequenceTracker, sequence_stream
 from services.bus.session import (
     add_zenoh_arguments,
     config_from_args,
+    declare_loop_publisher,
     load_config,
+    loop_callback,
     open_session,
     peer_config,
     receive_threads,
@@ -46,6 +48,7 @@ __all__ = [
     "MESSAGE_TYPES", "BusMessage", "Command", "Measurement", "Status", "Truth",
     "schema_name", "schema_text", "stale_schemas", "write_schemas",
     "Arrival", "SequenceTracker", "sequence_stream",
-    "add_zenoh_arguments", "config_from_args", "load_config", "open_session", "peer_config",
+    "add_zenoh_arguments", "config_from_args", "declare_loop_publisher", "load_config", "loop_callback",
+    "open_session", "peer_config",
     "receive_threads", "resolve_config",
 ]

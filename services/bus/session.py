@@ -76,6 +76,19 @@ def open_session(config: zenoh.Config | None = None) -> zenoh.Session:
     return zenoh.open(config if config is not None else resolve_config())
 
 
+def declare_loop_publisher(session: zenoh.Session, key: str, express: bool = False) -> zenoh.Publisher:
+    """A publisher of the control loop (measurements, commands): congestion control blocks rather than
+    drops a sample, at real-time priority; ``express`` sends each sample without batching."""
+    return session.declare_publisher(key, express=express, congestion_control=zenoh.CongestionControl.BLOCK,
+                                     priority=zenoh.Priority.REAL_TIME)
+
+
+def loop_callback(callback, handler: str) -> zenoh.handlers.Callback:
+    """The control loop's subscriber handler: ``handler`` "direct" runs ``callback`` on Zenoh's receiving
+    thread, without the hand-off to zenoh-python's callback thread; anything else hands it off."""
+    return zenoh.handlers.Callback(callback, indirect=handler != "direct")
+
+
 def add_zenoh_arguments(parser: argparse.ArgumentParser, rx_threads: int | None = None) -> None:
     """Add ``--zenoh-config``, ``--zenoh-port``, ``--zenoh-low-latency`` and ``--zenoh-rx-threads``.
 

@@ -41,10 +41,12 @@ from services.bus import (
     Measurement,
     Status,
     Truth,
+    declare_loop_publisher,
     decode,
     drive_key,
     encode,
     liveliness_key,
+    loop_callback,
 )
 from services.control.base import SpeedSample
 from services.emulator._settings import (
@@ -376,21 +378,17 @@ class EmulatorNode:
     # ----------------------------------------------------------------- lifetime
     def _declare(self) -> None:
         o = self.options
-        block = zenoh.CongestionControl.BLOCK
-        self._measurement_pub = self.session.declare_publisher(
-            drive_key(self.drive_id, Channel.MEASUREMENT),
-            express=o.express,
-            congestion_control=block,
-            priority=zenoh.Priority.REAL_TIME,
+        self._measurement_pub = declare_loop_publisher(
+            self.session, drive_key(self.drive_id, Channel.MEASUREMENT), o.express
         )
         self._truth_pub = self.session.declare_publisher(
-            drive_key(self.drive_id, Channel.TRUTH), congestion_control=block
+            drive_key(self.drive_id, Channel.TRUTH), congestion_control=zenoh.CongestionControl.BLOCK
         )
         self._status_pub = self.session.declare_publisher(drive_key(self.drive_id, Channel.STATUS))
         if o.handler == "channel":
             handler = zenoh.handlers.FifoChannel(CHANNEL_CAPACITY)
         else:
-            handler = zenoh.handlers.Callback(self._on_command, indirect=o.handler != "direct")
+            handler = loop_callback(self._on_command, o.handler)
         self._command_sub = self.session.declare_subscriber(
             drive_key(self.drive_id, Channel.COMMAND), handler
         )

@@ -33,10 +33,12 @@ from services.bus import (
     Measurement,
     SequenceTracker,
     Status,
+    declare_loop_publisher,
     decode,
     drive_key,
     encode,
     liveliness_key,
+    loop_callback,
 )
 from services.bus.sequence import Arrival
 from services.control.simulation import RAD_S_PER_RPM
@@ -277,12 +279,8 @@ class RuntimeNode:
     # ----------------------------------------------------------------- lifetime
     def run(self, stop: threading.Event) -> None:
         """Declare everything, serve until ``stop`` is set, then publish a last status."""
-        express = self.options.express
-        self._command_pub = self.session.declare_publisher(
-            drive_key(self.drive, Channel.COMMAND),
-            express=express,
-            congestion_control=zenoh.CongestionControl.BLOCK,
-            priority=zenoh.Priority.REAL_TIME,
+        self._command_pub = declare_loop_publisher(
+            self.session, drive_key(self.drive, Channel.COMMAND), self.options.express
         )
         self._status_pub = self.session.declare_publisher(drive_key(self.drive, Channel.STATUS))
         key = drive_key(self.drive, Channel.MEASUREMENT)
@@ -295,10 +293,8 @@ class RuntimeNode:
             def on_measurement(sample: zenoh.Sample) -> None:
                 self.handle(sample.payload.to_bytes())
 
-            # "direct": on Zenoh's receiving thread, without the hand-off to zenoh-python's callback thread
-            indirect = self.options.handler != "direct"
             subscriber = self.session.declare_subscriber(
-                key, zenoh.handlers.Callback(on_measurement, indirect=indirect)
+                key, loop_callback(on_measurement, self.options.handler)
             )
         queryable = self.session.declare_queryable(swap_key(self.drive), self._on_swap_query)
         token = self.session.liveliness().declare_token(liveliness_key(self.drive, NODE_NAME))
@@ -306,7 +302,7 @@ class RuntimeNode:
         status = self._publish_status()
         self.report(
             f"runtime: ready on drive {self.drive} with {status.controller} "
-            f"(handler {self.options.handler}, express {express}, "
+            f"(handler {self.options.handler}, express {self.options.express}, "
             f"CPU-latency request {'held' if self.options.cpu_latency_held else 'not held'})"
         )
         try:

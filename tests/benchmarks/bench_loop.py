@@ -63,9 +63,11 @@ from services.bus import (
     Measurement,
     add_zenoh_arguments,
     config_from_args,
+    declare_loop_publisher,
     decode,
     drive_key,
     encode,
+    loop_callback,
     open_session,
 )
 from services.runtime.artefacts import ArtefactUnavailable, ControllerRef, load_from_store
@@ -370,18 +372,12 @@ def _controller_answer_s(store: pathlib.Path, controller: str, count: int) -> fl
 
 def _loop_publisher(session: zenoh.Session, channel: Channel) -> zenoh.Publisher:
     """A publisher declared as the nodes declare their measurement and command publishers."""
-    return session.declare_publisher(
-        drive_key(DRIVE, channel),
-        congestion_control=zenoh.CongestionControl.BLOCK,
-        priority=zenoh.Priority.REAL_TIME,
-    )
+    return declare_loop_publisher(session, drive_key(DRIVE, channel))
 
 
 def _loop_subscriber(session: zenoh.Session, channel: Channel, callback, handler: str) -> zenoh.Subscriber:
     """A subscriber with the nodes' callback handlers ("direct": on Zenoh's receiving thread)."""
-    return session.declare_subscriber(
-        drive_key(DRIVE, channel), zenoh.handlers.Callback(callback, indirect=handler != "direct")
-    )
+    return session.declare_subscriber(drive_key(DRIVE, channel), loop_callback(callback, handler))
 
 
 class _Ping:
