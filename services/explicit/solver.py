@@ -196,6 +196,7 @@ class _Explorer:
         # Facets (region, row) whose crossing would only lead back into a region already known.
         self._crossed: set[tuple[int, int]] = set()
         self._support_offsets: dict[tuple[bytes, float], float | None] = {}
+        self._last_guess: tuple[tuple[int, ...] | None, ActiveSetLaw | None] = (None, None)
 
     # -- limits and progress -------------------------------------------------------------------
     def _check_limits(self) -> None:
@@ -281,8 +282,8 @@ class _Explorer:
             known = self.region_of_active.get(guess)
             if known is not None and self._contains(known, s):
                 return known
-            if guess not in self.seen and (independent or self.algebra.independent(guess)):
-                law = self.algebra.law(guess)
+            law = self._guess_law(guess, independent)
+            if law is not None:
                 if polytope.max_violation(law.rows_A, law.rows_b, s) <= MEMBERSHIP_TOL:
                     built = self._build(guess, interior=s, law=law)
                     if built is not None and self._contains(built, s):
@@ -385,11 +386,19 @@ class _Explorer:
         though the step across found another region touching that point: the guess may be a sliver
         thinner than the step (MPQP1 #1: one 3.7e-7 wide), whose full dimension the Chebyshev LP
         decides. A guess that holds only at points off the facet is not adjacent there."""
-        if guess in self.seen or not (independent or self.algebra.independent(guess)):
-            return
-        law = self.algebra.law(guess)
-        if polytope.max_violation(law.rows_A, law.rows_b, point) <= MEMBERSHIP_TOL:
+        law = self._guess_law(guess, independent)
+        if law is not None and polytope.max_violation(law.rows_A, law.rows_b, point) <= MEMBERSHIP_TOL:
             self._build(guess, law=law)
+
+    def _guess_law(self, guess: tuple[int, ...], independent: bool) -> ActiveSetLaw | None:
+        """The law of a guessed active set not yet built, or None when it was, or fails LICQ. The last
+        one is kept: one crossing asks for its guess at every step and again for the sliver test."""
+        if guess in self.seen:
+            return None
+        if self._last_guess[0] != guess:
+            law = self.algebra.law(guess) if independent or self.algebra.independent(guess) else None
+            self._last_guess = (guess, law)
+        return self._last_guess[1]
 
     def _skip_way_back(self, neighbour: int, plane: bytes, number: int) -> None:
         """Mark the neighbour's facets on ``plane`` whose points region ``number`` contains: crossing them
