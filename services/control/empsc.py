@@ -56,6 +56,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from services.explicit.problem import MPQP
@@ -158,19 +159,42 @@ def build_empsc_problem(
     )
 
 
+@numba.njit(cache=True)
+def outside_box(sigma: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
+    """Whether an entry of σ lies outside [lo, hi] (NaN counts as outside)."""
+    for i in range(sigma.shape[0]):
+        if not lo[i] <= sigma[i] <= hi[i]:
+            return True
+    return False
+
+
+@numba.njit(cache=True)
+def clip_to_box(sigma: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
+    """Clip σ onto [lo, hi] in place, the Euclidean projection onto the box; whether an entry moved."""
+    moved = False
+    for i in range(sigma.shape[0]):
+        if sigma[i] < lo[i]:
+            sigma[i], moved = lo[i], True
+        elif sigma[i] > hi[i]:
+            sigma[i], moved = hi[i], True
+    return moved
+
+
 def check_sigma(problem: MPQP, sigma: np.ndarray) -> None:
     """Raise SigmaOutOfRangeError naming each entry of σ outside the problem's box."""
     lo, hi = problem.theta_min, problem.theta_max
-    outside = (sigma < lo) | (sigma > hi)
-    if outside.any():
-        bad = [
-            f"{SIGMA_NAMES[i]} = {sigma[i]:.6g} not in [{lo[i]:.6g}, {hi[i]:.6g}]"
-            for i in np.flatnonzero(outside)
-        ]
-        raise SigmaOutOfRangeError(
-            "σ is outside the parameter box of the EMPSC law: " + "; ".join(bad)
-            + " (widen SigmaBox, or the scenario leaves the drive's range)"
-        )
+    # the compiled test runs every period; the message is built only for a σ that fails it
+    if not outside_box(sigma, lo, hi):
+        return
+    outside = ~((sigma >= lo) & (sigma <= hi))
+    bad = [
+        f"{SIGMA_NAMES[i]} = {sigma[i]:.6g} not in [{lo[i]:.6g}, {hi[i]:.6g}]"
+        for i in np.flatnonzero(outside)
+    ]
+    raise SigmaOutOfRangeError(
+        "σ is outside the parameter box of the EMPSC law: " + "; ".join(bad)
+        + " (widen SigmaBox, or the scenario leaves the drive's range)"
+    )
 
 
 def applied_current(z: np.ndarray) -> float:

@@ -107,23 +107,25 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+import numba
 import numpy as np
 
 from .params import PAPER_A, PaperAParameters
 
 
-def regressor(theta_e: float, harmonics: tuple[int, ...]) -> np.ndarray:
-    """φ = J f = [1, sin n θ_e, cos n θ_e for n in harmonics], the normalised regressor of (8)–(9).
-
-    From scalar sines: on a handful of entries numpy's ufunc calls cost more than the sines.
-    """
-    phi = [1.0]
-    for n in harmonics:
+@numba.njit(cache=True)
+def regressor(theta_e: float, harmonics: tuple[int, ...] | np.ndarray) -> np.ndarray:
+    """φ = J f = [1, sin n θ_e, cos n θ_e for n in harmonics], the normalised regressor of (8)–(9)."""
+    phi = np.empty(1 + 2 * len(harmonics))
+    phi[0] = 1.0
+    for j, n in enumerate(harmonics):
         angle = n * theta_e
-        phi += (math.sin(angle), math.cos(angle))
-    return np.array(phi)
+        phi[1 + 2 * j] = math.sin(angle)
+        phi[2 + 2 * j] = math.cos(angle)
+    return phi
 
 
+@numba.njit(cache=True)
 def compensation_bounds(e_x: float, b: float, kappa1: float, kappa2: float) -> tuple[float, float]:
     """(u_c1, u_c2) of (22'): u_c1 = b⁻¹min(κ1e_x, κ2e_x) ≤ u_c2 = b⁻¹max(κ1e_x, κ2e_x)."""
     low, high = kappa1 * e_x / b, kappa2 * e_x / b
@@ -152,9 +154,59 @@ def drive_current_weight(params: PaperAParameters) -> float:
     return carried_current_weight(params.T_s, params.T_s_current, params.current_bandwidth_hz)
 
 
+@numba.njit(cache=True)
 def carried_current(i_q_end: float, i_q_start: float, weight: float) -> float:
     """ī of (24'): the q current carried over a period, from its end and start samples (A)."""
     return (1.0 - weight) * i_q_end + weight * i_q_start
+
+
+# Slots of the observer's memory array (PDOB._memory): whether period k−1 was observed, x̂(k), and
+# x(k−1), i_q(k−1), e_x(k−1); φ(k−1) is an array of its own.
+_STARTED, _X_HAT, _X_PREV, _I_Q_PREV, _E_X_PREV = range(5)
+_MEMORY_SLOTS = 5
+
+
+@numba.njit(cache=True)
+def _observe(
+    memory: np.ndarray,
+    phi_prev: np.ndarray,
+    rho_J: np.ndarray,
+    harmonics: np.ndarray,
+    coefficients: np.ndarray,
+    u_c_prev: float,
+    x: float,
+    theta_e: float,
+    i_q: float,
+) -> tuple[float, float, float, float, float, np.ndarray]:
+    """One :meth:`PDOB.observe`: (e_x, u_c1, u_c2, ε, d_x, ρ̂_J(k)) of period k; ``memory`` and
+    ``phi_prev`` then hold period k for the next call, ``rho_J`` (ρ̂_J(k−1)) is left as it was.
+
+    ``coefficients`` = (T_s, a, b, A, B, K_ρ, κ1, κ2, w). The operations and their order are those of
+    the vector equations of the module docstring, and the dot products are BLAS's as in numpy, so the
+    results are numpy's bit for bit (tests/control/test_pdob.py).
+    """
+    T_s, a, b, A, B, K_rho, kappa1, kappa2, weight = coefficients
+    phi = regressor(theta_e, harmonics)
+    d_x_increment = 0.0
+    if memory[_STARTED] == 0.0:
+        memory[_X_HAT] = x
+    else:
+        x_prev, i_q_prev, e_x_prev = memory[_X_PREV], memory[_I_Q_PREV], memory[_E_X_PREV]
+        carried = carried_current(i_q, i_q_prev, weight)
+        memory[_X_HAT] = memory[_X_HAT] + T_s * (
+            a * x_prev + b * (carried + u_c_prev) + np.dot(phi_prev, rho_J))
+        d_x_increment = x - A * x_prev - B * carried  # T_s φᵀρ_J on the model (24)
+        T_s_phi = T_s * phi_prev
+        innovation = d_x_increment - np.dot(T_s_phi, rho_J)
+        rho_J = rho_J + K_rho * phi_prev * innovation + T_s_phi * e_x_prev
+    e_x = x - memory[_X_HAT]
+    epsilon = T_s * np.dot(phi, rho_J)
+    d_x = epsilon - d_x_increment if memory[_STARTED] != 0.0 else 0.0
+    u_c1, u_c2 = compensation_bounds(e_x, b, kappa1, kappa2)
+    memory[_STARTED] = 1.0
+    memory[_X_PREV], memory[_I_Q_PREV], memory[_E_X_PREV] = x, i_q, e_x
+    phi_prev[:] = phi
+    return e_x, u_c1, u_c2, epsilon, d_x, rho_J
 
 
 class PDOBEstimate(NamedTuple):
@@ -192,13 +244,9 @@ class PDOB:
     that just ended is estimated from the measured i_q by (24'), with ``current_weight`` w
     (default: :func:`drive_current_weight` of ``params``).
 
-    :meth:`observe` runs every speed period, where numpy's per-call overhead on 5-entry vectors
-    outweighs the arithmetic: the coefficients (a, b, A, B, K_ρ, κ1, κ2, T_s) are read once here, the
-    scalars stay Python floats and the estimate is a NamedTuple. The products φᵀρ̂_J stay numpy's, and
-    so does the update of ρ̂_J, in the order of the equations: numpy's BLAS sums with fused
-    multiply-adds, which Python floats cannot reproduce, and the closed loop carries a difference in the
-    last bit into a different chatter within seconds (the demo's live SR went from 0.755 to 0.989 rpm
-    with sums in Python floats). So the results are bit for bit those of the plain vector form.
+    :meth:`observe` runs every speed period, where the per-call overhead of numpy and of Python's
+    frames on 5-entry vectors outweighs the arithmetic, so one compiled function (``_observe``) does
+    the whole update on the observer's arrays. The results are bit for bit those of the vector form.
     """
 
     def __init__(
@@ -212,18 +260,21 @@ class PDOB:
         self.current_weight = (
             drive_current_weight(params) if current_weight is None else float(current_weight)
         )
-        self._T_s, self._a, self._b, self._A, self._B = params.T_s, params.a, params.b, params.A, params.B
-        self._K_rho, self._J = params.K_rho, params.J
-        self._kappa1, self._kappa2 = params.kappa1, params.kappa2
+        self._harmonics = np.array(self.harmonics, dtype=np.int64)
+        self._coefficients = np.array([
+            params.T_s, params.a, params.b, params.A, params.B, params.K_rho, params.kappa1,
+            params.kappa2, self.current_weight,
+        ])
+        self._J = params.J
         self.reset()
 
     def reset(self) -> None:
         """Back to ρ̂ = 0 and no history; the next :meth:`observe` starts x̂ at the measured speed."""
         self._rho_J = np.zeros(1 + 2 * len(self.harmonics))
-        self._x_hat = 0.0
-        # (x, i_q, φ, e_x, u_c) of period k−1, and (x, i_q, φ, e_x) of period k awaiting its u_c
-        self._previous: tuple[float, float, np.ndarray, float, float] | None = None
-        self._pending: tuple[float, float, np.ndarray, float] | None = None
+        self._memory = np.zeros(_MEMORY_SLOTS)
+        self._phi_prev = np.zeros_like(self._rho_J)
+        self._u_c = 0.0  # u_c(k−1)
+        self._pending = False  # observe() ran, apply() not yet
 
     @property
     def rho_hat(self) -> np.ndarray:
@@ -232,33 +283,18 @@ class PDOB:
 
     def observe(self, x: float, theta_e: float, i_q: float) -> PDOBEstimate:
         """Period k: update x̂ and ρ̂_J with x(k), θ_e(k), i_q(k); return e_x(k), (22'), ε(k) and d_x(k)."""
-        if self._pending is not None:
+        if self._pending:
             raise RuntimeError("PDOB.apply() must follow every observe() before the next observe()")
-        T_s = self._T_s
-        phi = regressor(theta_e, self.harmonics)
-        rho_J = self._rho_J
-        if self._previous is None:
-            self._x_hat = x
-            d_x_increment = None
-        else:
-            x_prev, i_q_prev, phi_prev, e_x_prev, u_c_prev = self._previous
-            carried = carried_current(i_q, i_q_prev, self.current_weight)
-            self._x_hat = self._x_hat + T_s * (
-                self._a * x_prev + self._b * (carried + u_c_prev) + float(phi_prev.dot(rho_J)))
-            d_x_increment = x - self._A * x_prev - self._B * carried  # T_s φᵀρ_J on the model (24)
-            T_s_phi = T_s * phi_prev
-            innovation = d_x_increment - float(T_s_phi.dot(rho_J))
-            rho_J = self._rho_J = rho_J + self._K_rho * phi_prev * innovation + T_s_phi * e_x_prev
-        e_x = x - self._x_hat
-        epsilon = T_s * float(phi.dot(rho_J))
-        d_x = 0.0 if d_x_increment is None else epsilon - d_x_increment
-        u_c1, u_c2 = compensation_bounds(e_x, self._b, self._kappa1, self._kappa2)
-        self._pending = (x, i_q, phi, e_x)
-        return PDOBEstimate(e_x, u_c1, u_c2, epsilon, d_x, rho_J, self._J)
+        e_x, u_c1, u_c2, epsilon, d_x, self._rho_J = _observe(
+            self._memory, self._phi_prev, self._rho_J, self._harmonics, self._coefficients, self._u_c,
+            x, theta_e, i_q,
+        )
+        self._pending = True
+        return PDOBEstimate(e_x, u_c1, u_c2, epsilon, d_x, self._rho_J, self._J)
 
     def apply(self, u_c: float) -> None:
         """Period k: record the compensation u_c(k) the MPC chose (x̂(k+1) follows at the next observe)."""
-        if self._pending is None:
+        if not self._pending:
             raise RuntimeError("PDOB.apply() needs a preceding observe()")
-        self._previous = (*self._pending, u_c)
-        self._pending = None
+        self._u_c = u_c
+        self._pending = False

@@ -23,7 +23,7 @@ import numpy as np
 from services.bus import Measurement
 from services.control import EMPSCController, PaperAParameters
 from services.control.base import SpeedSample
-from services.control.empsc import SigmaOutOfRangeError
+from services.control.empsc import SigmaOutOfRangeError, clip_to_box
 from services.control.params import PAPER_A
 from services.explicit import ExplicitLaw
 from services.runtime._settings import CURRENT_LIMIT_FACTOR, SIGMA_X_INDEX, SPEED_LIMIT_FACTOR, THETA_LIMIT
@@ -70,11 +70,9 @@ class SaturatingEMPSC(EMPSCController):
 
     def _solve(self, sigma: np.ndarray) -> tuple[float, float]:
         # The box is axis-aligned, so clipping is the Euclidean projection; it keeps u_c1 ≤ u_c2.
-        # (The two ufuncs cost a third of np.clip and np.any on six entries, once per period.)
-        clipped = np.minimum(np.maximum(sigma, self._sigma_min), self._sigma_max)
-        self.saturated = bool((clipped != sigma).any())
+        self.saturated = clip_to_box(sigma, self._sigma_min, self._sigma_max)
         try:
-            u_c, i_q_ref = super()._solve(clipped)
+            u_c, i_q_ref = super()._solve(sigma)
         except SigmaOutOfRangeError:
             self.uncovered = True
             return 0.0, self._held
@@ -219,9 +217,11 @@ def build_controller(loaded: LoadedArtefact) -> RuntimeController:
     # artefacts built before (24') carry no weight: their PDOB takes the default of params' current loop
     weight = runtime["observer"].get("carried_current_weight")
     controller = SaturatingEMPSC(law, params, params.harmonics, None if weight is None else float(weight))
-    # The law builds its point evaluator on first use (most of a second for the paper's law): do it
-    # now, before the node declares itself ready, not in the first control period (or during a swap).
-    law(0.5 * (law.problem.theta_min + law.problem.theta_max))
+    # The law builds its point evaluator on first use (most of a second for the paper's law), and the
+    # observer's compiled update loads on its first call: one period at standstill does both now,
+    # before the node declares itself ready, not in the first control period (or during a swap).
+    controller.update(SpeedSample(0.0, 0.0, 0.0, 0.0, 0.0), 0.0)
+    controller.reset()
     limits = MeasurementLimits(
         omega_max=SPEED_LIMIT_FACTOR * float(law.problem.theta_max[SIGMA_X_INDEX]),
         current_max=CURRENT_LIMIT_FACTOR * params.i_q_max,

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -21,6 +24,7 @@ from services.control.pdob import (
 )
 from services.control.pi import PISpeedController
 from services.plants import LoadProfile, PMSMDrive, RippleConfig
+from tests.conftest import REPO_ROOT
 
 from .speed_plant import SpeedPlant
 
@@ -254,3 +258,34 @@ def test_observer_equals_the_reference_equations(harmonics, weight, K_rho, kappa
                                    rtol=1e-9, atol=1e-12 * scale)
         np.testing.assert_allclose(got.rho_hat, want[5], rtol=1e-9, atol=1e-15 * scale)
         np.testing.assert_array_equal(pdob.rho_hat, got.rho_hat)
+
+
+#: A PDOB over 400 periods of random inputs (every slot of the estimate and ρ̂ as bit patterns), with
+#: the harmonics of paper A and with none.
+_BITS_SCRIPT = """
+import numpy as np
+from services.control.pdob import PDOB
+inputs = np.random.default_rng(2).uniform(-1.0, 1.0, (400, 4)) * [400.0, 100.0, 7.0, 2.0]
+for harmonics in ((2, 6, 12), ()):
+    pdob = PDOB(harmonics=harmonics)
+    for x, theta_e, i_q, u_c in inputs.tolist():
+        estimate = pdob.observe(x, theta_e, i_q)
+        pdob.apply(u_c)
+        print(*(float(v).hex() for v in estimate[:5]), estimate.rho_hat.tobytes().hex())
+"""
+
+
+def test_compiled_observer_computes_what_its_python_source_does() -> None:
+    # numba changes the speed of the update (pdob._observe), not one bit of it: with the JIT off,
+    # the same source runs on numpy's scalars and BLAS dot products, as the vector form did
+    def bits(disable_jit: str) -> str:
+        env = {**os.environ, "PYTHONPATH": str(REPO_ROOT), "NUMBA_DISABLE_JIT": disable_jit}
+        done = subprocess.run(
+            [sys.executable, "-c", _BITS_SCRIPT], cwd=REPO_ROOT, env=env, capture_output=True, text=True,
+            timeout=300,
+        )
+        assert done.returncode == 0, done.stderr[-2000:]
+        return done.stdout
+
+    compiled = bits("0")
+    assert compiled == bits("1") and len(compiled.splitlines()) == 800
