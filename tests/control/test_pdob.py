@@ -4,9 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -24,7 +21,7 @@ from services.control.pdob import (
 )
 from services.control.pi import PISpeedController
 from services.plants import LoadProfile, PMSMDrive, RippleConfig
-from tests.conftest import REPO_ROOT
+from tests.conftest import script_output
 
 from .speed_plant import SpeedPlant
 
@@ -278,14 +275,5 @@ for harmonics in ((2, 6, 12), ()):
 def test_compiled_observer_computes_what_its_python_source_does() -> None:
     # numba changes the speed of the update (pdob._observe), not one bit of it: with the JIT off,
     # the same source runs on numpy's scalars and BLAS dot products, as the vector form did
-    def bits(disable_jit: str) -> str:
-        env = {**os.environ, "PYTHONPATH": str(REPO_ROOT), "NUMBA_DISABLE_JIT": disable_jit}
-        done = subprocess.run(
-            [sys.executable, "-c", _BITS_SCRIPT], cwd=REPO_ROOT, env=env, capture_output=True, text=True,
-            timeout=300,
-        )
-        assert done.returncode == 0, done.stderr[-2000:]
-        return done.stdout
-
-    compiled = bits("0")
-    assert compiled == bits("1") and len(compiled.splitlines()) == 800
+    compiled = script_output(_BITS_SCRIPT, disable_jit=False)
+    assert compiled == script_output(_BITS_SCRIPT, disable_jit=True) and len(compiled.splitlines()) == 800

@@ -4,9 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -14,7 +11,7 @@ import pytest
 from services.control.pi import PISpeedController
 from services.control.simulation import run_scenario
 from services.plants import DriveConfig, LoadProfile, PMSMDrive, RippleConfig
-from services.runtime.process import REPO_ROOT
+from tests.conftest import script_output
 
 SPEED_RPM = 1200.0
 P = 5
@@ -135,14 +132,5 @@ print(np.array([loop.update(*map(float, row)) for row in inputs]).tobytes().hex(
 
 def test_compiled_drive_computes_what_its_python_source_does() -> None:
     # numba changes the speed of the current-loop steps (services.plants._drive), not one bit of them
-    def bits(disable_jit: str) -> str:
-        env = {**os.environ, "PYTHONPATH": str(REPO_ROOT), "NUMBA_DISABLE_JIT": disable_jit}
-        done = subprocess.run(
-            [sys.executable, "-c", _BITS_SCRIPT], cwd=REPO_ROOT, env=env, capture_output=True, text=True,
-            timeout=300,
-        )
-        assert done.returncode == 0, done.stderr[-2000:]
-        return done.stdout
-
-    compiled = bits("0")
-    assert compiled == bits("1") and len(compiled.splitlines()) == 121
+    compiled = script_output(_BITS_SCRIPT, disable_jit=False)
+    assert compiled == script_output(_BITS_SCRIPT, disable_jit=True) and len(compiled.splitlines()) == 121
