@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -13,7 +15,7 @@ from services.control.base import SpeedSample
 
 from ._current_loop import CurrentLoop, pi_update
 from ._machine import PMSMModel, integrate, torque
-from ._params import DriveConfig, PMSMParams, RippleConfig
+from ._params import NOISE_BLOCK_SAMPLES, DriveConfig, PMSMParams, RippleConfig
 from ._sensors import FOAW, TWO_PI, CurrentSensors, Encoder, encoder_count, encoder_theta_e, measure_currents
 
 _SQRT3 = math.sqrt(3.0)
@@ -44,7 +46,7 @@ class LoadProfile:
     t_on: float | None = None
     t_off: float | None = None
 
-    @property
+    @functools.cached_property
     def window(self) -> tuple[float, float, float]:
         """(T_L, t_on, t_off) with −∞ and +∞ for the open ends: what the compiled steps take."""
         return (
@@ -58,9 +60,9 @@ class LoadProfile:
         return _load_torque(*self.window, t)
 
 
-@dataclass(frozen=True)
-class TruthBatch:
-    """The drive's internal signals over one speed period, one entry per current-loop step.
+class TruthBatch(NamedTuple):
+    """The drive's internal signals over one speed period, one entry per current-loop step (a
+    NamedTuple, made every period).
 
     Each entry is the state at the end of a current-loop step (the `truth` bus message).
 
@@ -142,6 +144,7 @@ class PMSMDrive:
     def reset(self) -> None:
         """Standstill at θ = 0, zero currents, zero voltage, fresh noise from the seed."""
         self._rng = np.random.default_rng(self.seed)
+        self._noise_block, self._noise_used = np.empty(0), 0
         self._x = (0.0, 0.0, 0.0, 0.0)
         self._t = 0.0
         self._k = 0
@@ -154,7 +157,13 @@ class PMSMDrive:
         self._sample = SpeedSample(0.0, self._theta_hat, 0.0, self._i_d_hat, self._i_q_hat)
 
     def _noise(self, n: int) -> np.ndarray:
-        return self.config.current_noise_std * self._rng.standard_normal(n)
+        """The next n samples of the current-sensor noise (A)."""
+        start = self._noise_used
+        if start + n > self._noise_block.size:
+            fresh = self.config.current_noise_std * self._rng.standard_normal(max(n, NOISE_BLOCK_SAMPLES))
+            self._noise_block, start = np.concatenate([self._noise_block[start:], fresh]), 0
+        self._noise_used = start + n
+        return self._noise_block[start:start + n]
 
     @property
     def sample(self) -> SpeedSample:

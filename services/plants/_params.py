@@ -43,6 +43,9 @@ FOAW_WINDOW_MAX = 80
 FOAW_NOISE_BOUND_COUNTS = 1.0
 #: Standard deviation of the white noise on each phase-current sample (A), an ADC noise floor.
 CURRENT_NOISE_STD = 2e-3
+#: Current-sensor noise samples the drive draws from its generator at once (it takes 2 n_c a period):
+#: the same sequence as period by period, without a generator call in each period.
+NOISE_BLOCK_SAMPLES = 4000
 
 
 #: Viscous friction as printed in paper A Table 2 (Nm·s/rad); see PMSMParams for why it is not the default.
