@@ -6,8 +6,9 @@
 
 - **lockstep**: closed-loop periods per second of wall clock, emulator and runtime in two processes
   (target ≥ 5000/s), with and without the truth channel, over Zenoh's low-latency transport, without
-  the CPU-latency request, with both nodes' callbacks on Zenoh's receiving thread (direct), and under
-  SCHED_FIFO (alone and with the low-latency transport).
+  the CPU-latency request, with both nodes' callbacks on Zenoh's receiving thread (direct), under
+  SCHED_FIFO (alone and with the low-latency transport), and with each node pinned to a CPU of its
+  own (alone and with the low-latency transport).
   The emulator reports where its wall clock went: waiting for the command (bus + runtime) or
   simulating the drive (services.plants.PMSMDrive.step), so the rate the bus and runtime alone would
   allow (periods / wait time) is reported beside the real one.
@@ -108,6 +109,9 @@ LOW_LATENCY = "--zenoh-low-latency"
 DIRECT = ("--handler", "direct")
 #: SCHED_FIFO priority of the variants that ask for one (both nodes).
 RT_PRIORITY = "50"
+#: The CPUs of the variants that pin the nodes: two cores here, one for each node.
+EMULATOR_CPU = ("--cpu", "0")
+RUNTIME_CPU = ("--cpu", "1")
 #: name -> (emulator options, runtime options) of the lockstep runs.
 LOCKSTEP_VARIANTS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "with truth": ((), ()),
@@ -120,8 +124,15 @@ LOCKSTEP_VARIANTS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
         ("--rt-priority", RT_PRIORITY, LOW_LATENCY),
         ("--rt-priority", RT_PRIORITY, LOW_LATENCY),
     ),
+    "with truth, CPU affinity": (EMULATOR_CPU, RUNTIME_CPU),
+    "with truth, low-latency, CPU affinity": ((LOW_LATENCY, *EMULATOR_CPU), (LOW_LATENCY, *RUNTIME_CPU)),
 }
-QUICK_LOCKSTEP = ("with truth", "with truth, no CPU-latency request", "with truth, direct callbacks")
+QUICK_LOCKSTEP = (
+    "with truth",
+    "with truth, no CPU-latency request",
+    "with truth, direct callbacks",
+    "with truth, low-latency, CPU affinity",
+)
 #: name -> options of both peers of the bus-alone ping-pong: the transports, and the options of the
 #: fastest lockstep rows so far.
 BUS_VARIANTS: dict[str, tuple[str, ...]] = {
@@ -152,7 +163,7 @@ VARIANTS: dict[str, tuple[tuple[str, ...], tuple[str, ...], dict[str, str]]] = {
     "channel handler (runtime)": ((), ("--handler", "channel"), {}),
     "channel handler (emulator, polled)": (("--handler", "channel"), (), {}),
     "direct callbacks": (DIRECT, DIRECT, {}),
-    "cpu affinity": (("--cpu", "0"), ("--cpu", "1"), {}),
+    "cpu affinity": (EMULATOR_CPU, RUNTIME_CPU, {}),
     "GIL switch interval 0.1 ms": ((), (), {ENV_SWITCH_INTERVAL: "0.0001"}),
     "low-latency transport": ((LOW_LATENCY,), (LOW_LATENCY,), {}),
     "nice -15": (("--nice", "-15"), ("--nice", "-15"), {}),
@@ -173,8 +184,8 @@ VARIANTS: dict[str, tuple[tuple[str, ...], tuple[str, ...], dict[str, str]]] = {
         {},
     ),
     "all of them": (
-        ("--express", "--busy-wait", "--cpu", "0", "--rt-priority", RT_PRIORITY),
-        ("--express", "--handler", "channel", "--cpu", "1", "--rt-priority", RT_PRIORITY),
+        ("--express", "--busy-wait", *EMULATOR_CPU, "--rt-priority", RT_PRIORITY),
+        ("--express", "--handler", "channel", *RUNTIME_CPU, "--rt-priority", RT_PRIORITY),
         {},
     ),
 }
@@ -619,6 +630,10 @@ def _request(r: dict) -> str:
     return f"{held}/{'?' if before is None else before}"
 
 
+#: Width of the first column of the printed tables: the longest row name.
+NAME_WIDTH = max(len(name) for name in (*LOCKSTEP_VARIANTS, *BUS_VARIANTS, *VARIANTS))
+
+
 def _print_table(results: dict) -> None:
     print(
         f"\ncontroller {results['controller']}, load average before/after "
@@ -626,33 +641,34 @@ def _print_table(results: dict) -> None:
         f"on {os.cpu_count()} CPUs"
     )
     print(
-        f"{'lockstep':<34} {'periods/s':>10} {'w/o physics':>12} {'physics':>8} "
+        f"{'lockstep':<{NAME_WIDTH}} {'periods/s':>10} {'w/o physics':>12} {'physics':>8} "
         f"{'rt p50 µs':>10} {'rt p99 µs':>10} {'cpu µs, switches':>17} {'request':>14}"
     )
     for name, r in results["lockstep"].items():
         print(
-            f"{name:<34} {r['periods_per_s']:>10.0f} {r['periods_per_s_without_physics'] or 0:>12.0f} "
+            f"{name:<{NAME_WIDTH}} {r['periods_per_s']:>10.0f} "
+            f"{r['periods_per_s_without_physics'] or 0:>12.0f} "
             f"{r['physics_share']:>8.0%} {_us(r['round_trip_p50_s']):>10} {_us(r['round_trip_p99_s']):>10} "
             f"{_cost(r):>17} {_request(r):>14}"
         )
     print(
-        f"\n{'bus alone: ping-pong, no physics':<34} {'trips/s':>10} {'bytes m/c':>12} {'':>8} "
+        f"\n{'bus alone: ping-pong, no physics':<{NAME_WIDTH}} {'trips/s':>10} {'bytes m/c':>12} {'':>8} "
         f"{'rt p50 µs':>10} {'rt p99 µs':>10} {'cpu µs, switches':>17} {'request':>14}"
     )
     for name, r in results["bus_alone"].items():
         print(
-            f"{name:<34} {r['round_trips_per_s']:>10.0f} "
+            f"{name:<{NAME_WIDTH}} {r['round_trips_per_s']:>10.0f} "
             f"{r['measurement_bytes']:>6.0f}/{r['command_bytes']:<5.0f} {'':>8} "
             f"{_us(r['round_trip_p50_s']):>10} {_us(r['round_trip_p99_s']):>10} "
             f"{_cost(r):>17} {_request(r):>14}"
         )
     print(
-        f"\n{'realtime, T_s = 0.5 ms':<34} {'periods/s':>10} {'missed':>8} {'overrun':>8} {'p50 µs':>8} "
-        f"{'p99 µs':>8} {'rt p99 µs':>10} {'cpu µs, switches':>17} {'request':>14}"
+        f"\n{'realtime, T_s = 0.5 ms':<{NAME_WIDTH}} {'periods/s':>10} {'missed':>8} {'overrun':>8} "
+        f"{'p50 µs':>8} {'p99 µs':>8} {'rt p99 µs':>10} {'cpu µs, switches':>17} {'request':>14}"
     )
     for name, r in results["realtime"].items():
         print(
-            f"{name:<34} {r['periods_per_s']:>10.0f} {r['missed_fraction']:>8.2%} "
+            f"{name:<{NAME_WIDTH}} {r['periods_per_s']:>10.0f} {r['missed_fraction']:>8.2%} "
             f"{r['overrun_fraction']:>8.1%} "
             f"{_us(r['latency_p50_s']):>8} {_us(r['latency_p99_s']):>8} "
             f"{_us(r['runtime_compute_p99_s']):>10} {_cost(r):>17} {_request(r):>14}"
