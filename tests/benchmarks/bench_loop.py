@@ -14,7 +14,8 @@
   allow (periods / wait time) is reported beside the real one.
 - **bus alone**, beside the lockstep runs: a ping-pong between two processes over Zenoh, the ceiling of
   lockstep on this stack. Each peer opens its session, holds the CPU-latency request and declares its
-  publisher and subscriber as the nodes do, with the nodes' options; the ping publishes a measurement
+  publisher and subscriber as the nodes do, with the nodes' options (in one row each peer pinned to
+  the CPU of its node); the ping publishes a measurement
   (encoded with the bus codec) from the callback of the command answering the last one, as the
   emulator's lockstep period does; the echo decodes each one and answers with a command, as the runtime
   does. Neither has physics or a controller, so the round trips per second bound the periods per second.
@@ -133,13 +134,14 @@ QUICK_LOCKSTEP = (
     "with truth, direct callbacks",
     "with truth, low-latency, CPU affinity",
 )
-#: name -> options of both peers of the bus-alone ping-pong: the transports, and the options of the
-#: fastest lockstep rows so far.
-BUS_VARIANTS: dict[str, tuple[str, ...]] = {
-    "default transport": (),
-    "low-latency transport": (LOW_LATENCY,),
-    "direct callbacks": DIRECT,
-    "SCHED_FIFO, low-latency": ("--rt-priority", RT_PRIORITY, LOW_LATENCY),
+#: name -> (ping options, echo options) of the bus-alone ping-pong: the transports, and the options of
+#: the fastest lockstep rows so far; the ping pinned as the emulator is, the echo as the runtime.
+BUS_VARIANTS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
+    "default transport": ((), ()),
+    "low-latency transport": ((LOW_LATENCY,), (LOW_LATENCY,)),
+    "direct callbacks": (DIRECT, DIRECT),
+    "SCHED_FIFO, low-latency": (("--rt-priority", RT_PRIORITY, LOW_LATENCY),) * 2,
+    "low-latency, CPU affinity": ((LOW_LATENCY, *EMULATOR_CPU), (LOW_LATENCY, *RUNTIME_CPU)),
 }
 #: Round trips of each ping-pong, full and quick: as many as the periods of a lockstep run.
 BUS_ROUND_TRIPS = tuple(round(s / T_S) for s in LOCKSTEP_S)
@@ -513,23 +515,26 @@ def _bus_peer(args: argparse.Namespace) -> int:
     return 0 if summary.get("completed", True) else 1
 
 
-def _bus_alone(folder: pathlib.Path, controller: str, round_trips: int, options: tuple[str, ...]) -> dict:
+def _bus_alone(
+    folder: pathlib.Path, controller: str, round_trips: int, variant: tuple[tuple[str, ...], tuple[str, ...]]
+) -> dict:
     """The ping-pong between two processes; both are stopped whatever happens."""
     children = Children(folder)
     target_before = _target_in_force()
-    common = ("--zenoh-port", str(free_port()), *options)
+    ping_options, echo_options = variant
+    port = ("--zenoh-port", str(free_port()))
     peer = ("tests.benchmarks.bench_loop", "bus-peer")
     try:
-        children.start("echo", *peer, "echo", "--controller", controller, *common)
+        children.start("echo", *peer, "echo", "--controller", controller, *port, *echo_options)
         children.wait_for_line("echo", "ready", READY_TIMEOUT_S)
-        children.start("ping", *peer, "ping", "--round-trips", str(round_trips), *common)
+        children.start("ping", *peer, "ping", "--round-trips", str(round_trips), *port, *ping_options)
         children.children["ping"].wait(timeout=RUN_TIMEOUT_S)
         children.stop("echo")
         ping, echo = _summary(children, "ping"), _summary(children, "echo")
     finally:
         children.stop_all()
     if not ping["completed"]:
-        raise RuntimeError(f"bus alone {options}: {ping['why']} after {ping['round_trips']} round trips")
+        raise RuntimeError(f"bus alone {variant}: {ping['why']} after {ping['round_trips']} round trips")
     n = ping["round_trips"]
     return {
         "round_trips": n,
@@ -565,9 +570,9 @@ def main(quick: bool = False, lockstep_only: bool = False) -> dict:
             folder = scratch / f"lockstep-{index}"
             results["lockstep"][name] = _lockstep(folder, store, controller, lockstep_s, variant)
             print(f"lockstep {name}: {json.dumps(results['lockstep'][name])}", flush=True)
-        for index, (name, options) in enumerate(BUS_VARIANTS.items()):
+        for index, (name, variant) in enumerate(BUS_VARIANTS.items()):
             folder = scratch / f"bus-{index}"
-            results["bus_alone"][name] = _bus_alone(folder, controller, BUS_ROUND_TRIPS[quick], options)
+            results["bus_alone"][name] = _bus_alone(folder, controller, BUS_ROUND_TRIPS[quick], variant)
             print(f"bus alone {name}: {json.dumps(results['bus_alone'][name])}", flush=True)
         results["controller_answer_s"] = _controller_answer_s(store, controller, BUS_ROUND_TRIPS[quick])
         variants = {
