@@ -110,9 +110,12 @@ LOW_LATENCY = "--zenoh-low-latency"
 DIRECT = ("--handler", "direct")
 #: SCHED_FIFO priority of the variants that ask for one (both nodes).
 RT_PRIORITY = "50"
-#: The CPUs of the variants that pin the nodes: two cores here, one for each node.
-EMULATOR_CPU = ("--cpu", "0")
-RUNTIME_CPU = ("--cpu", "1")
+#: The CPUs of the variants that pin the nodes, one for each: the first two this process may run on
+#: (the machine of the README has two cores). With fewer, those variants cannot run and are left out.
+_ALLOWED_CPUS = sorted(os.sched_getaffinity(0))
+CAN_PIN = len(_ALLOWED_CPUS) >= 2
+EMULATOR_CPU = ("--cpu", str(_ALLOWED_CPUS[0]))
+RUNTIME_CPU = ("--cpu", str(_ALLOWED_CPUS[-1]))
 #: name -> (emulator options, runtime options) of the lockstep runs.
 LOCKSTEP_VARIANTS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "with truth": ((), ()),
@@ -193,6 +196,16 @@ VARIANTS: dict[str, tuple[tuple[str, ...], tuple[str, ...], dict[str, str]]] = {
 }
 #: The quick run (a smoke test inside the test suite) tries only these, to stay short.
 QUICK_VARIANTS = ("baseline (callback, sleep pacing)", "SCHED_FIFO")
+
+
+def runnable(variants: dict[str, tuple]) -> dict[str, tuple]:
+    """``variants`` without those that pin a node to a CPU when this machine offers fewer than two."""
+    if CAN_PIN:
+        return variants
+    def pins(variant: tuple) -> bool:
+        return any("--cpu" in part for part in variant if isinstance(part, tuple))
+
+    return {name: variant for name, variant in variants.items() if not pins(variant)}
 
 
 def _controller(scratch: pathlib.Path) -> tuple[pathlib.Path, str]:
@@ -554,6 +567,9 @@ def _bus_alone(
 def main(quick: bool = False, lockstep_only: bool = False) -> dict:
     """Run every measurement (lockstep alone with ``lockstep_only``), print a table, return the numbers."""
     lockstep_s, realtime_s = LOCKSTEP_S[quick], REALTIME_S[quick]
+    if not CAN_PIN:
+        print(f"bench_loop: this process may run on CPU {_ALLOWED_CPUS} only: the variants that pin each "
+              "node to a CPU of its own are left out", flush=True)
     with tempfile.TemporaryDirectory(prefix="bench-loop-") as tmp:
         scratch = pathlib.Path(tmp)
         store, controller = _controller(scratch)
@@ -565,18 +581,20 @@ def main(quick: bool = False, lockstep_only: bool = False) -> dict:
             "bus_alone": {},
             "realtime": {},
         }
-        lockstep = {k: v for k, v in LOCKSTEP_VARIANTS.items() if not quick or k in QUICK_LOCKSTEP}
+        lockstep = {k: v for k, v in runnable(LOCKSTEP_VARIANTS).items() if not quick or k in QUICK_LOCKSTEP}
         for index, (name, variant) in enumerate(lockstep.items()):
             folder = scratch / f"lockstep-{index}"
             results["lockstep"][name] = _lockstep(folder, store, controller, lockstep_s, variant)
             print(f"lockstep {name}: {json.dumps(results['lockstep'][name])}", flush=True)
-        for index, (name, variant) in enumerate(BUS_VARIANTS.items()):
+        for index, (name, variant) in enumerate(runnable(BUS_VARIANTS).items()):
             folder = scratch / f"bus-{index}"
             results["bus_alone"][name] = _bus_alone(folder, controller, BUS_ROUND_TRIPS[quick], variant)
             print(f"bus alone {name}: {json.dumps(results['bus_alone'][name])}", flush=True)
         results["controller_answer_s"] = _controller_answer_s(store, controller, BUS_ROUND_TRIPS[quick])
         variants = {
-            k: v for k, v in VARIANTS.items() if not lockstep_only and (not quick or k in QUICK_VARIANTS)
+            k: v
+            for k, v in runnable(VARIANTS).items()
+            if not lockstep_only and (not quick or k in QUICK_VARIANTS)
         }
         for index, (name, (emulator_args, runtime_args, env)) in enumerate(variants.items()):
             results["realtime"][name] = _realtime(

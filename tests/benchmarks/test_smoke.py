@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from tests.benchmarks import ppopt_available
-from tests.benchmarks.bench_loop import BUS_ROUND_TRIPS, BUS_VARIANTS
+from tests.benchmarks.bench_loop import BUS_ROUND_TRIPS, BUS_VARIANTS, runnable
 from tests.benchmarks.run_all import benchmark_names, load
 
 #: Max relative error of a solution against piqp in the quick runs.
@@ -87,7 +87,7 @@ def _check_point_qp(result: dict) -> None:
 def _check_loop(result: dict) -> None:
     assert result["lockstep"] and result["realtime"]
     bus = result["bus_alone"]
-    assert set(bus) == set(BUS_VARIANTS), bus
+    assert set(bus) == set(runnable(BUS_VARIANTS)), bus
     for name, row in bus.items():
         assert row["round_trips"] == BUS_ROUND_TRIPS[1], (name, row)
         assert row["round_trips_per_s"] > 0 and row["measurement_bytes"] > 0 and row["command_bytes"] > 0
