@@ -70,6 +70,7 @@ class SaturatingEMPSC(EMPSCController):
 
     def _solve(self, sigma: np.ndarray) -> tuple[float, float]:
         # The box is axis-aligned, so clipping is the Euclidean projection; it keeps u_c1 ≤ u_c2.
+        # σ is this period's own array (EMPSCController.update), so it is clipped in place.
         self.saturated = clip_to_box(sigma, self._sigma_min, self._sigma_max)
         try:
             u_c, i_q_ref = super()._solve(sigma)
