@@ -25,10 +25,10 @@
   (one period after the measurement; target ≤ 0.1 %) and the p99 measurement-to-command latency seen
   by the emulator (target < 300 µs), for each variant of VARIANTS: express publishers, busy-wait
   pacing, the channel handler instead of the callback, direct callbacks (on Zenoh's receiving thread),
-  CPU affinity, a 0.1 ms GIL switch interval, the low-latency transport, nice −15, SCHED_FIFO (alone,
-  with express, with the low-latency transport, with the channel), no CPU-latency request, and all
-  of them. A period the emulator
-  itself starts more than T_s/2 late (its physics or the OS) is an overrun, counted apart.
+  CPU affinity (alone and with the low-latency transport), a 0.1 ms GIL switch interval, the
+  low-latency transport, nice −15, SCHED_FIFO (alone, with express, with the low-latency transport,
+  with the channel), no CPU-latency request, and all of them. A period the emulator itself starts more
+  than T_s/2 late (its physics or the OS) is an overrun, counted apart.
 - **CPU-latency request**: both nodes hold a 0 µs PM QoS request by default (services.runtime.process.
   CpuLatencyRequest), so idle CPUs poll rather than halt; each run records whether each node held it,
   and the "no CPU-latency request" variants run without. The target in force before the runs is
@@ -169,6 +169,7 @@ VARIANTS: dict[str, tuple[tuple[str, ...], tuple[str, ...], dict[str, str]]] = {
     "channel handler (emulator, polled)": (("--handler", "channel"), (), {}),
     "direct callbacks": (DIRECT, DIRECT, {}),
     "cpu affinity": (EMULATOR_CPU, RUNTIME_CPU, {}),
+    "cpu affinity + low-latency transport": ((*EMULATOR_CPU, LOW_LATENCY), (*RUNTIME_CPU, LOW_LATENCY), {}),
     "GIL switch interval 0.1 ms": ((), (), {ENV_SWITCH_INTERVAL: "0.0001"}),
     "low-latency transport": ((LOW_LATENCY,), (LOW_LATENCY,), {}),
     "nice -15": (("--nice", "-15"), ("--nice", "-15"), {}),
