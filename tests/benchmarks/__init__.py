@@ -130,18 +130,6 @@ def _partition_values(law: Any, points: np.ndarray) -> np.ndarray:
         region = law.regions[number]
         values[hit] = points[hit] @ region.K[outputs].T + region.k[outputs]
     return values
-    inside = np.all(points @ law.A_F.T <= law.b_F + MEMBERSHIP_TOL, axis=1)
-    d = 0.5 * (np.asarray(law.problem.theta_max) - np.asarray(law.problem.theta_min))
-    todo = inside.copy()
-    for region in law.regions:
-        if not todo.any():
-            break
-        norms = np.linalg.norm(region.A_r * d, axis=1)
-        hit = todo & np.all((points @ region.A_r.T - region.b_r) / norms <= 1e-7, axis=1)
-        if hit.any():
-            values[hit] = points[hit] @ region.K[outputs].T + region.k[outputs]
-            todo &= ~hit
-    return values
 
 
 #: Region limit of the benchmark's solves, far above SolverSettings' default (10⁵): the MPQP1 targets
