@@ -230,7 +230,17 @@ def _dual_active_set(G, Hinv_A, A, A_abs, b, B, H, f, F, z0_f, z0_F, theta, max_
                 for j in range(k):
                     certificate[W[j]] = r[j]
                 return INFEASIBLE, z0, W, k, certificate, False
-            t2 = np.inf if dependent else viol_p / schur
+            if dependent:
+                t2 = np.inf
+            elif schur <= 0.0:
+                # g_p rounds to zero or below, yet a_p is no combination of W's rows in plain
+                # coordinates: the primal step has no length (MPQP1 #24, g_p = 0.0 exactly). Only a
+                # dual step can go on; without one the method leaves the point to the fallback.
+                if q < 0:
+                    return UNSETTLED, z0, W, k, certificate, False
+                t2 = np.inf
+            else:
+                t2 = viol_p / schur
             t = min(t1, t2)
             if t > 0.0:
                 # z moves by −t H⁻¹(a_p + A_Wᵀ r); the violation of p falls by t g_p.

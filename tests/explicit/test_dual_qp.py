@@ -77,6 +77,21 @@ def test_dual_qp_agrees_with_the_oracle_on_mpqp1(index: int) -> None:
     assert OPTIMAL in statuses or INFEASIBLE in statuses
 
 
+#: A point of MPQP1 #24 (scaled θ, exact bits) where g_p of the entering row came out 0.0 exactly while
+#: the row was no combination of the working set: the step length divided by zero (session 6, after
+#: 371 725 regions of a 400 s exploration).
+ZERO_SCHUR_THETA = ("0x1.a6cffeb8807f6p-6", "-0x1.fcdc7132a473bp-3", "-0x1.71dae67b7c92ap-2",
+                    "0x1.fffce47c4fa42p-1", "0x1.5bb5b334ef2f6p-2", "0x1.4951c2225e70dp-1")
+
+
+@pytest.mark.skipif(not MPQP1_PATH.exists(), reason="MPQP1 benchmark data not present")
+def test_a_vanishing_step_denominator_takes_the_dual_step() -> None:
+    scaled, _, _ = load_mpqp1()[23].problem.scaled()
+    theta = np.array([float.fromhex(v) for v in ZERO_SCHUR_THETA])
+    # _check holds the answer against the oracle; here the dual step that follows settles the QP
+    assert _check(scaled, DualActiveSetQP(scaled), ActiveSetAlgebra(scaled), theta) == OPTIMAL
+
+
 def test_certificate_proves_infeasibility_only_where_it_holds() -> None:
     """z ≤ θ and z ≥ 1: infeasible for θ < 1. The dual method's certificate proves it at θ = 0, and the
     same certificate proves nothing at θ = 2, where the QP is feasible."""
