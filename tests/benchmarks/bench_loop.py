@@ -199,14 +199,14 @@ VARIANTS: dict[str, tuple[tuple[str, ...], tuple[str, ...], dict[str, str]]] = {
 QUICK_VARIANTS = ("baseline (callback, sleep pacing)", "SCHED_FIFO")
 
 
+def _pins(variant: tuple) -> bool:
+    """Whether a variant (tuples of options, and maybe an environment) pins a node to a CPU."""
+    return any("--cpu" in part for part in variant if isinstance(part, tuple))
+
+
 def runnable(variants: dict[str, tuple]) -> dict[str, tuple]:
     """``variants`` without those that pin a node to a CPU when this machine offers fewer than two."""
-    if CAN_PIN:
-        return variants
-    def pins(variant: tuple) -> bool:
-        return any("--cpu" in part for part in variant if isinstance(part, tuple))
-
-    return {name: variant for name, variant in variants.items() if not pins(variant)}
+    return variants if CAN_PIN else {name: v for name, v in variants.items() if not _pins(v)}
 
 
 def _controller(scratch: pathlib.Path) -> tuple[pathlib.Path, str]:
