@@ -36,7 +36,7 @@ _UNIQUE_DECIMALS = 12
 #: Weights 1 + this·c of coordinate c in the digest that groups possibly equal rows (an irrational step,
 #: so that distinct rows rarely share a digest).
 _DIGEST_WEIGHT = 0.6180339887498949
-#: Slack with which a row still counts as reachable in the box (:func:`region_rows`).
+#: Slack with which a row still counts as reachable in the box (:func:`region_facets`).
 _BOX_REACH_TOL = 1e-12
 
 
@@ -146,16 +146,19 @@ def facets_by_ascent(A: np.ndarray, b: np.ndarray, center: np.ndarray) -> tuple[
     if np.any(beta <= 0):
         return _as_arrays(facets(A, b), A.shape[1])
     A = np.ascontiguousarray(A, dtype=float)
-    status, points = _irredundant(A, beta, REDUNDANCY_TOL, _RADIUS_CAP,
-                                  FACET_ASCENT_ITERATIONS_PER_ROW * A.shape[0] + FACET_ASCENT_ITERATIONS)
-    rows = np.flatnonzero(status == 1)
-    points = center + points[rows]
-    failed = np.flatnonzero(status < 0)
-    if failed.size:
-        more_rows, more_points = _as_arrays(facets(A, b, failed), A.shape[1])
-        order = np.argsort(np.r_[rows, more_rows], kind="stable")
-        rows, points = np.r_[rows, more_rows][order], np.vstack([points, more_points])[order]
-    return rows, points
+    rows, points, failed = _facets_of_centred(A, beta, center)
+    return _settle_failed(A, b, rows, points, failed)
+
+
+def _settle_failed(A: np.ndarray, b: np.ndarray, rows: np.ndarray, points: np.ndarray,
+                   failed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The ascent's facets (``rows``, ``points``) joined by those among the ``failed`` rows, which
+    :func:`facets` settles by LP; in ascending row order."""
+    if not failed.size:
+        return rows, points
+    more_rows, more_points = _as_arrays(facets(A, b, failed), A.shape[1])
+    order = np.argsort(np.r_[rows, more_rows], kind="stable")
+    return np.r_[rows, more_rows][order], np.vstack([points, more_points])[order]
 
 
 def _as_arrays(found: list[Facet], n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -172,28 +175,40 @@ def facet_centre(A: np.ndarray, b: np.ndarray, row: int, point: np.ndarray) -> n
     return _newton_centre(A, b, np.arange(b.size), row, kernel_array(point), FACET_CENTRE_ITERATIONS)
 
 
-def region_rows(
+def region_facets(
     A: np.ndarray, b: np.ndarray, P: np.ndarray, p: np.ndarray, interior: np.ndarray | None,
     inconsistent_tol: float,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None, float] | None:
-    """The rows of a critical region {A θ ≤ b} ∩ {P θ ≤ p}, normalised, deduplicated, and a centre.
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float] | None:
+    """The facets of a critical region {A θ ≤ b} ∩ {P θ ≤ p}, with a point on each and a centre.
 
-    As :func:`normalise` then :func:`unique_rows` on the stacked system (one compiled pass: the
-    exploration builds one of these per region, where numpy's calls on ~60 × 7 arrays cost several
-    times the arithmetic). Returns (rows, A_u, b_u, reach, centre, radius), ``rows`` indexing the
-    stacked system, or None when a constant row reads 0 ≤ b < −``inconsistent_tol``. ``reach`` tells
-    which rows the box [−1, 1]^nθ reaches (max a_iᵀs = |a_i|₁ > b_i): a row the box alone implies is no
-    facet of a region in the box. When ``interior`` lies farther than ``RADIUS_TOL`` from every row,
-    the centre is a point near the analytic centre (damped Newton steps from it: the facets' ascents
-    need a point well inside, not the exact centre) and the radius its distance to the nearest row;
-    otherwise the centre is None and the caller decides.
+    Returns (rows, A_f, b_f, points, centre, radius): ``rows`` indexes the stacked system [A; P] (one
+    row of each set of equal normalised rows, the tightest), A_f θ ≤ b_f are the facet rows at unit
+    norm, and ``points`` one relative-interior point of each facet. None when a constant row reads
+    0 ≤ b < −``inconsistent_tol``, or when the region's Chebyshev radius is below ``RADIUS_TOL``.
+
+    One compiled pass stacks, normalises and deduplicates the rows (as :func:`normalise` then
+    :func:`unique_rows`), finds a centre and tests the facets by ascent (:func:`facets_by_ascent`):
+    the exploration builds one region per call, where numpy's calls on ~60 × 7 arrays and the calls
+    between the kernels cost several times the arithmetic. Rows that the box [−1, 1]^nθ alone implies
+    (max a_iᵀs = |a_i|₁ ≤ b_i) are no facets of a region in the box and are not tested. When
+    ``interior`` lies farther than ``RADIUS_TOL`` from every row, the centre is a point near the
+    analytic centre (damped Newton steps from it: the ascents need a point well inside, not the exact
+    centre) and the radius its distance to the nearest row; otherwise the Chebyshev LP decides both.
     """
     start = np.full(A.shape[1], np.nan) if interior is None else np.asarray(interior, dtype=float)
-    ok, rows, A_u, b_u, reach, centre, radius = _region_rows(
+    ok, rows, A_u, b_u, candidates, centre, radius, facet, points, failed = _region_facets(
         np.ascontiguousarray(A, dtype=float), np.asarray(b, dtype=float), P, p, start, inconsistent_tol)
     if not ok:
         return None
-    return rows, A_u, b_u, reach, (None if radius == -np.inf else centre), radius
+    if radius == -np.inf:
+        centre, radius = chebyshev(A_u, b_u)
+        if centre is None or radius < RADIUS_TOL:
+            return None
+        facet, points = facets_by_ascent(A_u[candidates], b_u[candidates], centre)
+    elif failed.size:
+        facet, points = _settle_failed(A_u[candidates], b_u[candidates], facet, points, failed)
+    chosen = candidates[facet]
+    return rows[chosen], A_u[chosen], b_u[chosen], points, centre, radius
 
 
 # -- compiled kernels ------------------------------------------------------------------------------
@@ -561,7 +576,8 @@ def _newton_centre(A, beta, rows, on, y, iterations):
 
 @numba.njit(cache=True)
 def _region_rows(A, b, P, p, start, inconsistent_tol):
-    """Kernel of :func:`region_rows`; ``start`` all NaN when there is no interior point."""
+    """Stacked, normalised, deduplicated rows of :func:`region_facets`, which rows the box reaches, and a
+    centre and radius (−inf: none) from ``start`` (all NaN when there is no interior point)."""
     m_law, n = A.shape
     m = m_law + P.shape[0]
     stacked = np.empty((m, n))
@@ -596,6 +612,39 @@ def _region_rows(A, b, P, p, start, inconsistent_tol):
         return True, rows, A_u, b_u, reach, start, -np.inf
     centre = start + _newton_centre(A_u, beta, np.arange(rows.size), -1, np.zeros(n), _CENTRE_ITERATIONS)
     return True, rows, A_u, b_u, reach, centre, (b_u - A_u @ centre).min()
+
+
+@numba.njit(cache=True)
+def _facets_of_centred(A, beta, centre):
+    """Kernel of :func:`facets_by_ascent` on {A y ≤ β}, y = θ − centre, β > 0: the facet rows, a point
+    on each (in θ) and the rows the ascent left undecided."""
+    status, points = _irredundant(A, beta, REDUNDANCY_TOL, _RADIUS_CAP,
+                                  FACET_ASCENT_ITERATIONS_PER_ROW * A.shape[0] + FACET_ASCENT_ITERATIONS)
+    rows = np.flatnonzero(status == 1)
+    found = np.empty((rows.size, A.shape[1]))
+    for r in range(rows.size):
+        for c in range(A.shape[1]):
+            found[r, c] = points[rows[r], c] + centre[c]
+    return rows, found, np.flatnonzero(status < 0)
+
+
+@numba.njit(cache=True)
+def _region_facets(A, b, P, p, start, inconsistent_tol):
+    """Kernel of :func:`region_facets`: the deduplicated rows, the candidates (indices into them), the
+    centre and radius (−inf: none found), and over the candidates the facets, their points and the
+    undecided rows (all of them when the centre is not strictly inside every candidate)."""
+    ok, rows, A_u, b_u, reach, centre, radius = _region_rows(A, b, P, p, start, inconsistent_tol)
+    candidates = np.flatnonzero(reach | (rows >= A.shape[0]))
+    none = np.empty(0, np.int64)
+    if not ok or radius == -np.inf or candidates.size == 0:
+        return ok, rows, A_u, b_u, candidates, centre, radius, none, np.empty((0, A.shape[1])), none
+    A_c = A_u[candidates]
+    beta = b_u[candidates] - A_c @ centre
+    if beta.min() <= 0.0:
+        return (ok, rows, A_u, b_u, candidates, centre, radius, none, np.empty((0, A.shape[1])),
+                np.arange(candidates.size))
+    facet, points, failed = _facets_of_centred(A_c, beta, centre)
+    return ok, rows, A_u, b_u, candidates, centre, radius, facet, points, failed
 
 
 @numba.njit(cache=True)

@@ -228,16 +228,10 @@ class _Explorer:
             return None
         self.seen.add(active)
         law = law or self.algebra.law(active)
-        stacked = polytope.region_rows(law.rows_A, law.rows_b, self.P, self.p, interior, MEMBERSHIP_TOL)
-        if stacked is None:
+        found = polytope.region_facets(law.rows_A, law.rows_b, self.P, self.p, interior, MEMBERSHIP_TOL)
+        if found is None:
             return None
-        kept, A, b, reach, center, radius = stacked
-        kind = np.concatenate([law.row_kind, self._parameter_kind])[kept]
-        index = np.concatenate([law.row_index, self._parameter_index])[kept]
-        if center is None:
-            center, radius = polytope.chebyshev(A, b)
-            if center is None or radius < RADIUS_TOL:
-                return None
+        rows, A, b, facet_points, center, radius = found
         # z*(θ) is unique, so two active sets whose regions overlap in their interiors (a constraint
         # duplicated, or a positive multiple of another) have the same affine law: keep the first region.
         key = _law_key(law)
@@ -245,11 +239,9 @@ class _Explorer:
             if self._contains(other, center, tol=-0.5 * radius):
                 self.region_of_active[active] = other
                 return other
-        # Rows that the parameter box alone implies cannot be facets; skipping them saves LPs.
-        candidates = np.flatnonzero(reach | (kind == 2))
-        facet_rows, facet_points = polytope.facets_by_ascent(A[candidates], b[candidates], center)
-        rows = candidates[facet_rows]
-        region = _Region(law, A[rows], b[rows], kind[rows], index[rows], center, radius)
+        kind = np.concatenate([law.row_kind, self._parameter_kind])[rows]
+        index = np.concatenate([law.row_index, self._parameter_index])[rows]
+        region = _Region(law, A, b, kind, index, center, radius)
         self.regions.append(region)
         number = len(self.regions) - 1
         self.rows.append(region.A, region.b)

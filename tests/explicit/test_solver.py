@@ -235,11 +235,13 @@ def test_unique_rows_keeps_the_tightest_of_each_normal(distinct: int, copies: in
 
 @given(st.integers(1, 10), st.integers(1, 3), st.integers(1, 6), st.integers(0, 2**32 - 1))
 @settings(max_examples=60, deadline=None)
-def test_region_rows_match_normalise_then_unique_rows(distinct: int, copies: int, ntheta: int,
-                                                      seed: int) -> None:
-    """The compiled stacking of a law's rows with the parameter box against the numpy path it replaces
-    (normalise, then unique_rows): the same rows in the same order, constant rows dropped, an
-    inconsistent constant row reported; its centre lies at least its radius inside every row."""
+def test_region_facets_match_normalise_unique_rows_and_the_facet_lps(distinct: int, copies: int, ntheta: int,
+                                                                     seed: int) -> None:
+    """The compiled pass that builds a region, against the numpy and LP paths it replaces: its rows are
+    facets of the stacked system after normalise and unique_rows (the same rows, constant rows dropped),
+    exactly those that the facet LPs find among the rows the box does not imply, each with a point on
+    its row inside the others; its centre lies at least its radius inside every row. An inconsistent
+    constant row gives None, and without an interior point the Chebyshev LP gives the same facets."""
     from services.explicit import polytope
 
     rng = np.random.default_rng(seed)
@@ -250,17 +252,23 @@ def test_region_rows_match_normalise_then_unique_rows(distinct: int, copies: int
     b = np.r_[rng.uniform(0.5, 2.0, A.shape[0] - 1), 0.0]
     P, p, _ = polytope.normalise(np.vstack([np.eye(ntheta), -np.eye(ntheta)]), np.ones(2 * ntheta))
     stacked_A, stacked_b, _ = polytope.normalise(np.vstack([A, P]), np.r_[b, p])
-    expected = polytope.unique_rows(stacked_A, stacked_b)
-    rows, A_u, b_u, reach, centre, radius = polytope.region_rows(A, b, P, p, np.zeros(ntheta), 1e-8)
+    unique = polytope.unique_rows(stacked_A, stacked_b)
     live = np.flatnonzero(np.linalg.norm(np.vstack([A, P]), axis=1) >= 1e-12)
-    np.testing.assert_array_equal(rows, live[expected])
-    np.testing.assert_array_equal(A_u, stacked_A[expected])
-    np.testing.assert_array_equal(b_u, stacked_b[expected])
-    np.testing.assert_array_equal(reach, np.abs(A_u).sum(axis=1) > b_u - 1e-12)
-    assert centre is not None and radius > 0
-    assert np.all(b_u - A_u @ centre >= radius - 1e-12)
-    assert polytope.region_rows(A, np.r_[b[:-1], -1.0], P, p, None, 1e-8) is None
-    assert polytope.region_rows(A, b, P, p, None, 1e-8)[4] is None  # no interior point: no centre
+    A_u, b_u = stacked_A[unique], stacked_b[unique]
+    reachable = np.flatnonzero(np.abs(A_u).sum(axis=1) > b_u - 1e-12)
+    expected = reachable[[f.row for f in polytope.facets(A_u[reachable], b_u[reachable])]]
+    rows, A_f, b_f, points, centre, radius = polytope.region_facets(A, b, P, p, np.zeros(ntheta), 1e-8)
+    np.testing.assert_array_equal(rows, live[unique][expected])
+    np.testing.assert_array_equal(A_f, A_u[expected])
+    np.testing.assert_array_equal(b_f, b_u[expected])
+    for i, point in enumerate(points):
+        slack = b_u - A_u @ point
+        assert abs(b_f[i] - A_f[i] @ point) < 1e-12
+        assert np.delete(slack, expected[i]).min() > 0
+    assert radius > 0 and np.all(b_u - A_u @ centre >= radius - 1e-12)
+    assert polytope.region_facets(A, np.r_[b[:-1], -1.0], P, p, None, 1e-8) is None
+    without_interior = polytope.region_facets(A, b, P, p, None, 1e-8)
+    np.testing.assert_array_equal(without_interior[0], rows)
 
 
 def test_feasible_set_keeps_a_boundary_facet_at_the_support_of_the_feasible_set() -> None:
