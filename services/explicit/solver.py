@@ -50,22 +50,11 @@ _SUPPORT_SLACK = 1e3 * MEMBERSHIP_TOL
 _INFEASIBLE = -1
 #: Perturbed tries from a point whose identified active set gives a lower-dimensional region.
 _PERTURB_TRIES = 5
-#: Decimals of a facet's unit normal and offset in the index of facet hyperplanes. Two regions that
-#: share a facet compute its hyperplane from different laws, equal to far more digits than this.
+#: Decimals to which two regions' rows must agree to lie on one facet hyperplane. The two compute it
+#: from different laws, equal to far more digits than this.
 _PLANE_DECIMALS = 6
 #: Significant decimals of an affine law's index key (relative to its largest coefficient).
 _LAW_DECIMALS = 9
-
-
-def _plane_keys(A: np.ndarray, b: np.ndarray) -> tuple[list[bytes], list[bytes]]:
-    """Hash keys of the hyperplanes a_iᵀs = b_i (unit rows), rounded to ``_PLANE_DECIMALS``, and of the
-    same hyperplanes with the opposite normal (rounding to nearest is odd, so one rounding serves both)."""
-    rounded = _rounded_planes(A, b)
-    width = (A.shape[1] + 1) * rounded.itemsize
-    raw = rounded.tobytes()
-    half = len(raw) // 2
-    return ([raw[at:at + width] for at in range(0, half, width)],
-            [raw[at:at + width] for at in range(half, len(raw), width)])
 
 
 def _law_key(law: ActiveSetLaw) -> bytes:
@@ -82,19 +71,6 @@ def _rounded_law(K: np.ndarray, k: np.ndarray) -> np.ndarray:
     for i in range(coefficients.size):
         coefficients[i] = round(coefficients[i] / scale, _LAW_DECIMALS) + 0.0  # + 0.0 folds −0.0 into 0.0
     return coefficients
-
-
-@numba.njit(cache=True)
-def _rounded_planes(A: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """[A b] rounded to ``_PLANE_DECIMALS`` ([0]) and its negation ([1]), −0.0 folded into 0.0."""
-    m, n = A.shape
-    rounded = np.empty((2, m, n + 1))
-    for i in range(m):
-        for c in range(n + 1):
-            value = round(A[i, c] if c < n else b[i], _PLANE_DECIMALS)
-            rounded[0, i, c] = value + 0.0
-            rounded[1, i, c] = -value + 0.0
-    return rounded
 
 
 class _RowStore:
@@ -153,6 +129,27 @@ def _first_containing(A: np.ndarray, b: np.ndarray, ends: np.ndarray, s: np.ndar
     return -1
 
 
+@numba.njit(cache=True)
+def _rows_back_across(A: np.ndarray, b: np.ndarray, points: np.ndarray, A_here: np.ndarray,
+                      b_here: np.ndarray, row: int, tol: float) -> np.ndarray:
+    """The rows of a neighbour {A s ≤ b} on the hyperplane of row ``row`` of {A_here s ≤ b_here}, with the
+    opposite normal (equal to ``_PLANE_DECIMALS`` decimals: two regions compute a shared facet from
+    different laws), whose facet ``points`` the region here contains within ``tol``."""
+    found = np.empty(b.size, np.int64)
+    count = 0
+    n = A.shape[1]
+    for r in range(b.size):
+        same = round(b[r], _PLANE_DECIMALS) == -round(b_here[row], _PLANE_DECIMALS)
+        for c in range(n):
+            if not same:
+                break
+            same = round(A[r, c], _PLANE_DECIMALS) == -round(A_here[row, c], _PLANE_DECIMALS)
+        if same and polytope.max_violation(A_here, b_here, points[r]) <= tol:
+            found[count] = r
+            count += 1
+    return found[:count]
+
+
 @dataclass
 class _Region:
     law: ActiveSetLaw
@@ -180,7 +177,8 @@ class _Explorer:
         self._parameter_index = np.arange(self.p.size)
         self.regions: list[_Region] = []
         self.seen: set[tuple[int, ...]] = set()
-        self.queue: deque[tuple[int, int]] = deque()  # (region, row of that region)
+        self.queue: deque[int] = deque()  # regions whose facets are still to be crossed
+        self._queued_facets = 0
         self.boundary: list[tuple[np.ndarray, float]] = []
         self.started = time.perf_counter()
         self.rows = _RowStore(problem.ntheta)
@@ -188,11 +186,6 @@ class _Explorer:
         self.regions_of_law: dict[bytes, list[int]] = {}
         self.rng = np.random.default_rng(0)
         self._facet_points: dict[int, np.ndarray] = {}
-        # Regions by the hyperplanes of their facets: the region across a facet has the same hyperplane,
-        # with the opposite normal, among its own, which finds it without testing every region.
-        self._regions_of_plane: dict[bytes, list[int]] = {}
-        self._opposite_planes: dict[int, list[bytes]] = {}
-        self._rows_of_plane: dict[int, dict[bytes, list[int]]] = {}
         # Facets (region, row) whose crossing would only lead back into a region already known.
         self._crossed: set[tuple[int, int]] = set()
         self._support_offsets: dict[tuple[bytes, float], float | None] = {}
@@ -207,7 +200,7 @@ class _Explorer:
 
     def _report(self) -> None:
         if self.progress is not None and len(self.regions) % self.settings.progress_every == 0:
-            self.progress(len(self.regions), len(self.queue))
+            self.progress(len(self.regions), self._queued_facets)
 
     # -- point location among the regions found so far ----------------------------------------
     def _locate(self, s: np.ndarray, tol: float = MEMBERSHIP_TOL) -> int | None:
@@ -248,27 +241,19 @@ class _Explorer:
         self.region_of_active[active] = number
         self.regions_of_law.setdefault(key, []).append(number)
         self._facet_points[number] = facet_points
-        rows_of_plane: dict[bytes, list[int]] = {}
-        keys, opposite_keys = _plane_keys(region.A, region.b)
-        for j, plane in enumerate(keys):
-            self._regions_of_plane.setdefault(plane, []).append(number)
-            rows_of_plane.setdefault(plane, []).append(j)
-        self._rows_of_plane[number] = rows_of_plane
-        self._opposite_planes[number] = opposite_keys
-        for j in range(rows.size):
-            self.queue.append((number, j))
+        self.queue.append(number)
+        self._queued_facets += rows.size
         self._check_limits()
         self._report()
         return number
 
     def _region_at(self, s: np.ndarray, guess: tuple[int, ...] | None,
-                   plane: bytes | None = None, independent: bool = False) -> int | None:
+                   independent: bool = False) -> int | None:
         """The region containing s, built if new; ``_INFEASIBLE`` when the point solve (its
         infeasibility confirmed by an LP) finds no z at s; None when no region could be identified.
 
-        ``guess`` is a likely active set at s, ``plane`` the key of a facet hyperplane near s (the
-        regions having it as a facet are tested before all others); ``independent`` when the guess is
-        known to satisfy LICQ (a subset of a region's active set).
+        ``guess`` is a likely active set at s; ``independent`` when the guess is known to satisfy LICQ
+        (a subset of a region's active set).
         """
         if guess is not None:
             known = self.region_of_active.get(guess)
@@ -281,8 +266,8 @@ class _Explorer:
                     if built is not None and self._contains(built, s):
                         return built
         # The point solve (~10 µs compiled) and the look-up of its active set cost the same at any
-        # number of regions, while testing the regions on the facet's hyperplane, or every region found
-        # so far, grows with them (MPQP1 #7: ~15 regions per hyperplane; problems reach 10⁴–10⁵ regions).
+        # number of regions, while testing every region found so far grows with them (problems reach
+        # 10⁵ regions and more); that scan is the last resort, for about one crossing in 1500 (MPQP1 #28).
         for attempt in range(_PERTURB_TRIES):
             point = s if attempt == 0 else s + self.rng.uniform(-1, 1, s.size) * RADIUS_TOL * 10
             z, active = self._solve_at(point)
@@ -295,10 +280,6 @@ class _Explorer:
                 built = self._build(active, interior=point)
             if built is not None and self._contains(built, s, tol=1e3 * RADIUS_TOL):
                 return built
-            if attempt == 0:
-                for candidate in self._regions_of_plane.get(plane, ()):
-                    if self._contains(candidate, s):
-                        return candidate
             known = self._locate(s) if attempt == 0 else None
             known = known if known is not None else self._locate(s, tol=1e3 * RADIUS_TOL)
             if known is not None:
@@ -343,7 +324,6 @@ class _Explorer:
         point = polytope.facet_centre(region.A, region.b, row, self._facet_points[number][row])
         active = set(region.law.active)
         guess = tuple(sorted(active | {index})) if kind == 0 else tuple(sorted(active - {index}))
-        opposite = self._opposite_planes[number][row]
         for step in _STEPS:
             s = point + step * normal
             if not self._in_parameter_set(s):
@@ -351,7 +331,7 @@ class _Explorer:
                     continue
                 self.boundary.append((normal, float(region.b[row])))
                 return
-            neighbour = self._region_at(s, guess, opposite, independent=kind == 1)
+            neighbour = self._region_at(s, guess, independent=kind == 1)
             # piqp may "solve" a QP that is infeasible by less than its tolerance, leaving no region
             # to identify: then the LP decides (an infeasible verdict was already LP-confirmed).
             if neighbour == _INFEASIBLE or (neighbour is None and not self._feasible(s)):
@@ -365,7 +345,7 @@ class _Explorer:
             if neighbour is None:
                 return
             if self._contains(neighbour, point, tol=_TOUCH_TOL):
-                self._skip_way_back(neighbour, opposite, number)
+                self._skip_way_back(neighbour, number, row)
                 if self.regions[neighbour].law.active != guess:
                     self._build_sliver(guess, point, independent=kind == 1)
                 return
@@ -392,14 +372,15 @@ class _Explorer:
             self._last_guess = (guess, law)
         return self._last_guess[1]
 
-    def _skip_way_back(self, neighbour: int, plane: bytes, number: int) -> None:
-        """Mark the neighbour's facets on ``plane`` whose points region ``number`` contains: crossing them
-        would step into ``number`` and find nothing new. A facet of the neighbour that reaches beyond
-        ``number`` (a partition need not be face-to-face) keeps its crossing."""
-        points = self._facet_points[neighbour]
-        for row in self._rows_of_plane[neighbour].get(plane, ()):
-            if self._contains(number, points[row], tol=_TOUCH_TOL):
-                self._crossed.add((neighbour, row))
+    def _skip_way_back(self, neighbour: int, number: int, row: int) -> None:
+        """Mark the neighbour's facets on the hyperplane of facet ``row`` of region ``number`` whose points
+        ``number`` contains: crossing them would step into ``number`` and find nothing new. A facet of
+        the neighbour that reaches beyond ``number`` (a partition need not be face-to-face) keeps its
+        crossing."""
+        here, there = self.regions[number], self.regions[neighbour]
+        for back in _rows_back_across(there.A, there.b, self._facet_points[neighbour], here.A, here.b, row,
+                                      _TOUCH_TOL):
+            self._crossed.add((neighbour, int(back)))
 
     def _seed(self, s: np.ndarray) -> bool:
         """Start (or restart) the exploration from a point; False when s is infeasible."""
@@ -424,10 +405,12 @@ class _Explorer:
 
     def _drain(self) -> None:
         while self.queue:
-            number, row = self.queue.popleft()
-            if (number, row) not in self._crossed:
-                self._cross(number, row)
-            self._check_limits()
+            number = self.queue.popleft()
+            for row in range(self.regions[number].b.size):
+                self._queued_facets -= 1
+                if (number, row) not in self._crossed:
+                    self._cross(number, row)
+                self._check_limits()
 
     def _cover(self) -> None:
         """Seed the exploration from sampled feasible points that no region contains yet."""
