@@ -262,6 +262,40 @@ def _add_row(A: np.ndarray, i: int, k: int, Q: np.ndarray, R: np.ndarray) -> boo
 
 
 @numba.njit(cache=True)
+def _drop_row(W, k, q, Q, R):
+    """Remove W[q] from the working set W[:k], whose rows are R[:k, :k] Q[:k] (R lower triangular, Q
+    orthonormal rows), and restore that form for the k − 1 left; returns k − 1.
+
+    The rows after q move up one and each keeps one entry above the diagonal of R, which a Givens
+    rotation of columns (r, r + 1) of R, and rows (r, r + 1) of Q, removes: O(k (k + n)), where
+    orthonormalising those rows again (as :func:`_add_row`) costs O(k² n) and took most of an ascent's
+    time at a vertex (nθ = 8)."""
+    for r in range(q, k - 1):
+        W[r] = W[r + 1]
+        for s in range(r + 2):
+            R[r, s] = R[r + 1, s]
+    k -= 1
+    n = Q.shape[1]
+    for r in range(q, k):
+        a = R[r, r]
+        e = R[r, r + 1]
+        rho = np.sqrt(a * a + e * e)
+        c = a / rho
+        s = e / rho
+        for i in range(r, k):
+            x = R[i, r]
+            z = R[i, r + 1]
+            R[i, r] = c * x + s * z
+            R[i, r + 1] = c * z - s * x
+        for col in range(n):
+            x = Q[r, col]
+            z = Q[r + 1, col]
+            Q[r, col] = c * x + s * z
+            Q[r + 1, col] = c * z - s * x
+    return k
+
+
+@numba.njit(cache=True)
 def _ascend(A, beta, alive, j, cap, cut_tol, max_iter, y, W, k, Q, R, in_w, Ay, d, Ad, h, lam):
     """Increase a_jᵀy over {A y ≤ β} (the ``alive`` rows) with row j relaxed to β_j + cap, from a feasible y
     with tight rows W[:k], where Q[:k], R[:k, :k] orthonormalise W[:k] and Ay holds A y (as an ascent
@@ -332,12 +366,7 @@ def _ascend(A, beta, alive, j, cap, cut_tol, max_iter, y, W, k, Q, R, in_w, Ay, 
             if q == -1:
                 return 0, k
             in_w[W[q]] = False
-            for r in range(q, k - 1):
-                W[r] = W[r + 1]
-            k -= 1
-            for r in range(q, k):
-                if not _add_row(A, W[r], r, Q, R):
-                    return -2, k
+            k = _drop_row(W, k, q, Q, R)
             continue
         d_norm = np.sqrt(d_norm2)
         step = np.inf
