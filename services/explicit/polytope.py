@@ -79,12 +79,22 @@ def _capped(n: int) -> np.ndarray:
     return np.r_[np.full(n, np.inf), _RADIUS_CAP]
 
 
-def chebyshev(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray | None, float]:
+def chebyshev(A: np.ndarray, b: np.ndarray,
+              start: np.ndarray | None = None) -> tuple[np.ndarray | None, float]:
     """Centre and radius of the largest ball in {θ : A θ ≤ b} (rows of unit norm).
 
-    Returns (None, -inf) when the set is empty. The radius is capped at ``_RADIUS_CAP``.
+    The LP  max r  s.t.  A θ + r 1 ≤ b  is solved by the compiled ascent from θ = ``start`` (default 0;
+    any θ is feasible with r its least slack), where HiGHS took ~25x longer and, at its default
+    tolerances, gave radii up to 6e-8 too large for slivers (which decides full dimension at
+    ``RADIUS_TOL`` = 1e-7). HiGHS solves it when the ascent fails. An empty set has a negative radius;
+    (None, -inf) when no solver settles the LP. The radius is capped at ``_RADIUS_CAP``.
     """
+    A = kernel_array(A)
+    b = kernel_array(b)
     n = A.shape[1]
+    decided, centre, radius = _chebyshev_from(A, b, np.zeros(n) if start is None else kernel_array(start))
+    if decided:
+        return centre, float(radius)
     cost = np.zeros(n + 1)
     cost[-1] = -1.0
     x = linprog(cost, np.hstack([A, np.ones((A.shape[0], 1))]), b, _free(n), _capped(n))
@@ -193,7 +203,8 @@ def region_facets(
     (max a_iᵀs = |a_i|₁ ≤ b_i) are no facets of a region in the box and are not tested. When
     ``interior`` lies farther than ``RADIUS_TOL`` from every row, the centre is a point near the
     analytic centre (damped Newton steps from it: the ascents need a point well inside, not the exact
-    centre) and the radius its distance to the nearest row; otherwise the Chebyshev LP decides both.
+    centre) and the radius its distance to the nearest row; otherwise the Chebyshev LP decides both,
+    from ``interior`` (any point near the region, or None) as its start.
     """
     start = np.full(A.shape[1], np.nan) if interior is None else np.asarray(interior, dtype=float)
     ok, rows, A_u, b_u, candidates, centre, radius, facet, points, failed = _region_facets(
@@ -201,7 +212,7 @@ def region_facets(
     if not ok:
         return None
     if radius == -np.inf:
-        centre, radius = chebyshev(A_u, b_u)
+        centre, radius = chebyshev(A_u, b_u, interior)
         if centre is None or radius < RADIUS_TOL:
             return None
         facet, points = facets_by_ascent(A_u[candidates], b_u[candidates], centre)
@@ -411,14 +422,14 @@ def _irredundant(A, beta, cut_tol, cap, max_iter):
     status = np.zeros(m, np.int64)
     points = np.zeros((m, n))
     # The ray y = t a_j first meets row i at t = β_i / a_iᵀa_j; a unique first meeting is a facet point.
+    # The products a_iᵀa_j come from one BLAS call: as loops they were a quarter of this function's time.
+    gram = A @ A.T
     for j in range(m):
         first = np.inf
         hit = -1
         unique = True
         for i in range(m):
-            c = 0.0
-            for col in range(n):
-                c += A[i, col] * A[j, col]
+            c = gram[i, j]
             if c > FACET_BLOCKING:
                 t = beta[i] / c
                 if t < first * (1.0 - FACET_RAY_TIE):
@@ -494,6 +505,38 @@ def _irredundant(A, beta, cut_tol, cap, max_iter):
             starts_Ay[n_starts] = Ay
             n_starts += 1
     return status, points
+
+
+@numba.njit(cache=True)
+def _chebyshev_from(A, b, start):
+    """The Chebyshev LP  max r  s.t.  a_iᵀθ + r ≤ b_i  (unit rows, r ≤ ``_RADIUS_CAP``) by the ascent of
+    :func:`_ascend`, from θ = ``start`` with r its least slack (feasible, if negative). Returns
+    (decided, centre, radius); not decided when the ascent fails."""
+    m, n = A.shape
+    scale = 1.0 / np.sqrt(2.0)  # rows (a_i, 1) at unit norm, as the ascent's tolerances expect
+    M = np.zeros((m + 1, n + 1))
+    beta = np.zeros(m + 1)
+    y = np.zeros(n + 1)
+    least = np.inf
+    for i in range(m):
+        slack = b[i]
+        for c in range(n):
+            M[i, c] = A[i, c] * scale
+            slack -= A[i, c] * start[c]
+        M[i, n] = scale
+        beta[i] = b[i] * scale
+        least = min(least, slack)
+    M[m, n] = 1.0
+    y[:n] = start
+    y[n] = least
+    Ay = M @ y
+    size = n + 1
+    s, _ = _ascend(M, beta, np.ones(m + 1, np.bool_), m, _RADIUS_CAP, np.inf,
+                   FACET_ASCENT_ITERATIONS_PER_ROW * (m + 1) + FACET_ASCENT_ITERATIONS, y,
+                   np.empty(size, np.int64), 0, np.zeros((size, size)), np.zeros((size, size)),
+                   np.zeros(m + 1, np.bool_), Ay, np.zeros(size), np.zeros(m + 1), np.zeros(size),
+                   np.zeros(size))
+    return s == 0, y[:n].copy(), y[n]
 
 
 @numba.njit(cache=True)

@@ -214,8 +214,8 @@ class _Explorer:
                law: ActiveSetLaw | None = None) -> int | None:
         """Build and queue the region of ``active``; its index, or None when lower-dimensional.
 
-        ``interior``, a point known to lie in the region, spares the Chebyshev LP when it is
-        already farther than ``RADIUS_TOL`` from every row.
+        ``interior``, a point known to lie in the region (or on its boundary), spares the Chebyshev LP
+        when it is farther than ``RADIUS_TOL`` from every row, and is that LP's start otherwise.
         """
         if active in self.seen:
             return None
@@ -360,7 +360,7 @@ class _Explorer:
         decides. A guess that holds only at points off the facet is not adjacent there."""
         law = self._guess_law(guess, independent)
         if law is not None and polytope.max_violation(law.rows_A, law.rows_b, point) <= MEMBERSHIP_TOL:
-            self._build(guess, law=law)
+            self._build(guess, interior=point, law=law)
 
     def _guess_law(self, guess: tuple[int, ...], independent: bool) -> ActiveSetLaw | None:
         """The law of a guessed active set not yet built, or None when it was, or fails LICQ. The last
