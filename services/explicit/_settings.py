@@ -18,6 +18,9 @@ MULTIPLIER_TOL = 1e-9
 REDUNDANCY_TOL = 1e-9
 #: Relative singular-value threshold for the linear independence (LICQ) of active rows.
 LICQ_TOL = 1e-10
+#: Conditioning (σ_min / max(σ_max, 1), from bounds) above which an active set passes LICQ without an
+#: SVD: far above ``LICQ_TOL``, so Gram–Schmidt's rounding cannot change the verdict.
+LICQ_SCREEN = 1e-6
 #: Distance stepped across a facet (scaled units) to reach the neighbouring region.
 FACET_STEP = 1e-5
 #: Slack allowed when testing whether θ lies in a region or in the feasible set (scaled units).

@@ -20,7 +20,7 @@ import numba
 import numpy as np
 import scipy.optimize
 
-from ._settings import ACTIVE_TOL, LICQ_TOL
+from ._settings import ACTIVE_TOL, LICQ_SCREEN, LICQ_TOL
 from .polytope import kernel_array
 from .problem import MPQP
 
@@ -160,7 +160,51 @@ def _law_arrays(idx, H, f, F, A, B, b):
 @numba.njit(cache=True)
 def _independent_rows(A, idx, tol):
     """Whether the rows ``idx`` of A are linearly independent: σ_min > tol · max(σ_max, 1). Compiled,
-    since the exploration asks it for every guessed active set and numpy's SVD call costs ~10x its
-    arithmetic on these few short rows."""
+    since the exploration asks it for every guessed active set.
+
+    Most sets are far from dependent, and bounds settle them: with A_idx = R Q (Gram–Schmidt, R lower
+    triangular, Q orthonormal rows), σ_max ≤ ‖A_idx‖_F and σ_min ≥ 1 / ‖R⁻¹‖_F. When these give
+    σ_min > ``LICQ_SCREEN`` · max(‖A_idx‖_F, 1), far above ``tol`` (so Q's loss of orthogonality,
+    about 1e-16 / LICQ_SCREEN, cannot matter), the rows are independent; otherwise the SVD decides.
+    The SVD alone took ~16 µs, 3 % of the exploration of MPQP1 #2."""
+    k, n = idx.size, A.shape[1]
+    Q = np.empty((k, n))
+    R = np.zeros((k, k))
+    frobenius = 0.0
+    screened = True
+    for r in range(k):
+        for c in range(n):
+            Q[r, c] = A[idx[r], c]
+            frobenius += Q[r, c] * Q[r, c]
+        for s in range(r):
+            dot = 0.0
+            for c in range(n):
+                dot += Q[s, c] * Q[r, c]
+            R[r, s] = dot
+            for c in range(n):
+                Q[r, c] -= dot * Q[s, c]
+        norm = 0.0
+        for c in range(n):
+            norm += Q[r, c] * Q[r, c]
+        norm = np.sqrt(norm)
+        if norm == 0.0:
+            screened = False
+            break
+        R[r, r] = norm
+        for c in range(n):
+            Q[r, c] /= norm
+    if screened:
+        # ‖R⁻¹‖_F by forward substitution on the columns of the identity
+        inverse = 0.0
+        x = np.empty(k)
+        for col in range(k):
+            for r in range(col, k):
+                acc = 1.0 if r == col else 0.0
+                for s in range(col, r):
+                    acc -= R[r, s] * x[s]
+                x[r] = acc / R[r, r]
+                inverse += x[r] * x[r]
+        if 1.0 / np.sqrt(inverse) > LICQ_SCREEN * max(np.sqrt(frobenius), 1.0):
+            return True
     singular = np.linalg.svd(A[idx], full_matrices=False)[1]
     return singular[-1] > tol * max(singular[0], 1.0)

@@ -182,7 +182,7 @@ def facet_centre(A: np.ndarray, b: np.ndarray, row: int, point: np.ndarray) -> n
     facet's relative interior, towards the facet's analytic centre within its hyperplane: the step
     across the facet starts there, away from the facet's own boundary. Damped Newton steps
     (``FACET_CENTRE_ITERATIONS``) on the barrier of the other rows, with row ``row`` held as an equality."""
-    return _newton_centre(A, b, np.arange(b.size), row, kernel_array(point), FACET_CENTRE_ITERATIONS)
+    return _newton_centre(A, b, row, np.ascontiguousarray(point, dtype=float), FACET_CENTRE_ITERATIONS)
 
 
 def region_facets(
@@ -580,22 +580,21 @@ def _solve_in_place(M, x):
 
 
 @numba.njit(cache=True)
-def _newton_centre(A, beta, rows, on, y, iterations):
-    """Damped Newton steps for  min −Σ log(β_i − a_iᵀy)  over ``rows`` (row ``on`` excluded and held as
-    the equality a_onᵀy = β_on when on ≥ 0), from a point y strictly inside the other rows."""
-    n = A.shape[1]
+def _newton_centre(A, beta, on, y, iterations):
+    """Damped Newton steps for  min −Σ log(β_i − a_iᵀy)  over the rows of A (row ``on`` excluded and held
+    as the equality a_onᵀy = β_on when on ≥ 0), from a point y strictly inside the other rows."""
+    m, n = A.shape
     size = n + 1 if on >= 0 else n
     y = y.copy()
     K = np.empty((size, size))
     rhs = np.empty(size)
     solution = np.empty(size)
-    slacks = np.empty(rows.size)
+    slacks = np.empty(m)
     # The Hessian Σ a_i a_iᵀ / s_i² as BᵀB with B's rows a_i / s_i, held by column so that each entry
     # is one dot product accumulated in a register.
-    B = np.zeros((n, rows.size))
+    B = np.zeros((n, m))
     for _ in range(iterations):
-        for r in range(rows.size):
-            i = rows[r]
+        for i in range(m):
             if i == on:
                 continue
             slack = beta[i]
@@ -603,19 +602,19 @@ def _newton_centre(A, beta, rows, on, y, iterations):
                 slack -= A[i, c] * y[c]
             if slack <= 0.0:
                 return y
-            slacks[r] = slack
+            slacks[i] = slack
             inv = 1.0 / slack
             for c in range(n):
-                B[c, r] = inv * A[i, c]
+                B[c, i] = inv * A[i, c]
         for c in range(n):
             acc = 0.0
-            for r in range(rows.size):
-                acc -= B[c, r]
+            for i in range(m):
+                acc -= B[c, i]
             rhs[c] = acc
             for e in range(c + 1):
                 acc = 0.0
-                for r in range(rows.size):
-                    acc += B[c, r] * B[e, r]
+                for i in range(m):
+                    acc += B[c, i] * B[e, i]
                 K[c, e] = acc
                 K[e, c] = acc
         if on >= 0:
@@ -629,15 +628,14 @@ def _newton_centre(A, beta, rows, on, y, iterations):
             return y
         decrease = 0.0
         reach = 1.0
-        for r in range(rows.size):
-            i = rows[r]
+        for i in range(m):
             if i == on:
                 continue
             rate = 0.0
             for c in range(n):
                 rate += A[i, c] * solution[c]
             if rate > 0.0:
-                reach = min(reach, FACET_NEWTON_DAMPING * slacks[r] / rate)
+                reach = min(reach, FACET_NEWTON_DAMPING * slacks[i] / rate)
         for c in range(n):
             decrease += rhs[c] * solution[c]
             y[c] += reach * solution[c]
@@ -682,7 +680,7 @@ def _region_rows(A, b, P, p, start, inconsistent_tol):
     beta = b_u - A_u @ start
     if beta.min() <= RADIUS_TOL:
         return True, rows, A_u, b_u, reach, start, -np.inf
-    centre = start + _newton_centre(A_u, beta, np.arange(rows.size), -1, np.zeros(n), _CENTRE_ITERATIONS)
+    centre = start + _newton_centre(A_u, beta, -1, np.zeros(n), _CENTRE_ITERATIONS)
     return True, rows, A_u, b_u, reach, centre, (b_u - A_u @ centre).min()
 
 

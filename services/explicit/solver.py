@@ -378,9 +378,9 @@ class _Explorer:
         the neighbour that reaches beyond ``number`` (a partition need not be face-to-face) keeps its
         crossing."""
         here, there = self.regions[number], self.regions[neighbour]
-        for back in _rows_back_across(there.A, there.b, self._facet_points[neighbour], here.A, here.b, row,
-                                      _TOUCH_TOL):
-            self._crossed.add((neighbour, int(back)))
+        points = self._facet_points[neighbour]
+        back = _rows_back_across(there.A, there.b, points, here.A, here.b, row, _TOUCH_TOL)
+        self._crossed.update((neighbour, r) for r in back.tolist())
 
     def _seed(self, s: np.ndarray) -> bool:
         """Start (or restart) the exploration from a point; False when s is infeasible."""
@@ -406,11 +406,12 @@ class _Explorer:
     def _drain(self) -> None:
         while self.queue:
             number = self.queue.popleft()
-            for row in range(self.regions[number].b.size):
-                self._queued_facets -= 1
+            facets = self.regions[number].b.size
+            for row in range(facets):
                 if (number, row) not in self._crossed:
                     self._cross(number, row)
-                self._check_limits()
+            self._queued_facets -= facets
+            self._check_limits()
 
     def _cover(self) -> None:
         """Seed the exploration from sampled feasible points that no region contains yet."""

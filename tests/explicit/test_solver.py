@@ -289,3 +289,27 @@ def test_feasible_set_keeps_a_boundary_facet_at_the_support_of_the_feasible_set(
     assert rows.keys() == {(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)}
     assert abs(rows[(-1.0, 0.0)]) < 1e-9
     assert rows[(0.0, 1.0)] == rows[(1.0, 0.0)] == rows[(0.0, -1.0)] == 1.0
+
+
+@given(st.integers(1, 8), st.integers(0, 8), st.floats(-14, 0), st.integers(0, 2**32 - 1))
+@settings(max_examples=300, deadline=None)
+def test_the_licq_screen_agrees_with_the_singular_values(n: int, k: int, log_gap: float, seed: int) -> None:
+    """The compiled LICQ test, which skips the SVD when Gram–Schmidt bounds settle it, against the
+    criterion on numpy's singular values (σ_min > LICQ_TOL · max(σ_max, 1)), on rows whose smallest
+    singular value is set anywhere from 1e-14 to 1 of the largest, at random scales."""
+    from services.explicit._settings import LICQ_TOL
+    from services.explicit.active_set import _independent_rows
+
+    k = min(k, n) or 1
+    rng = np.random.default_rng(seed)
+    U, _ = np.linalg.qr(rng.standard_normal((k, k)))
+    V, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    singular = np.geomspace(1.0, 10.0**log_gap, k) * 10.0 ** rng.uniform(-3, 3)
+    rows = (U * singular) @ V[:k]
+    A = np.vstack([rng.standard_normal((3, n)), rows])
+    idx = np.arange(3, 3 + k, dtype=np.int64)
+    sigma = np.linalg.svd(A[idx], compute_uv=False)
+    expected = sigma[-1] > LICQ_TOL * max(sigma[0], 1.0)
+    margin = abs(np.log10(sigma[-1] / (LICQ_TOL * max(sigma[0], 1.0))))
+    if margin > 1e-6:  # numpy's and LAPACK-in-numba's SVD may round a case on the threshold apart
+        assert _independent_rows(A, idx, LICQ_TOL) == expected
