@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-import bisect
 import functools
+import math
 import operator
 import pathlib
 import time
@@ -31,9 +31,10 @@ def merge_laws(K: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray, np
     law_of_region) with the laws in order of first appearance.
 
     Only representatives whose projection on a fixed weight vector w (|w|₁ = 1) lies within the
-    tolerance of the law's can be within it, as |wᵀ(x − y)| ≤ max|x − y|; they are found by bisection
-    among the sorted projections, so a law is compared with a few representatives instead of all
-    (MPQP1 #25, 5433 distinct laws: 2.0 s comparing each with every earlier one).
+    tolerance of the law's can be within it, as |wᵀ(x − y)| ≤ max|x − y|; they are found in buckets of
+    the projection one tolerance wide, so a law is compared with a few representatives instead of all
+    (MPQP1 #25, 5433 distinct laws: 2.0 s comparing each with every earlier one). Buckets, where a
+    sorted list of projections had cost an O(laws) insertion per law (MPQP1 #28: 81 473 laws, ~3 s).
     """
     stacked = np.concatenate([K.reshape(K.shape[0], -1), k.reshape(k.shape[0], -1)], axis=1)
     scale = max(1.0, float(np.abs(stacked).max(initial=0.0)))
@@ -42,23 +43,23 @@ def merge_laws(K: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray, np
     projection = (stacked @ (weights / weights.sum())).tolist()
     law_of_region = np.empty(stacked.shape[0], dtype=int)
     representatives: list[int] = []
-    # Representatives' projections in ascending order, and their law numbers in the same order.
-    keys: list[float] = []
-    numbers: list[int] = []
+    projection_of_law: list[float] = []
+    laws_in_bucket: dict[int, list[int]] = {}
     for i, key in enumerate(projection):
-        lo, hi = bisect.bisect_left(keys, key - tol), bisect.bisect_right(keys, key + tol)
         best, best_distance = -1, np.inf
-        for j in sorted(numbers[lo:hi]):
-            distance = float(np.abs(stacked[representatives[j]] - stacked[i]).max())
-            if distance < best_distance:
-                best, best_distance = j, distance
+        for bucket in range(math.floor((key - tol) / tol), math.floor((key + tol) / tol) + 1):
+            for j in laws_in_bucket.get(bucket, ()):
+                if not key - tol <= projection_of_law[j] <= key + tol:
+                    continue
+                distance = float(np.abs(stacked[representatives[j]] - stacked[i]).max())
+                if distance < best_distance or (distance == best_distance and j < best):
+                    best, best_distance = j, distance
         if best >= 0 and best_distance <= tol:
             law_of_region[i] = best
             continue
         law_of_region[i] = len(representatives)
-        at = bisect.bisect_right(keys, key)
-        keys.insert(at, key)
-        numbers.insert(at, len(representatives))
+        laws_in_bucket.setdefault(math.floor(key / tol), []).append(len(representatives))
+        projection_of_law.append(key)
         representatives.append(i)
     return K[representatives], k[representatives], law_of_region
 

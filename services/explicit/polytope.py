@@ -27,6 +27,9 @@ from ._settings import (
 
 #: Upper bound on the Chebyshev radius in the LPs, which keeps them bounded for unbounded sets.
 _RADIUS_CAP = 10.0
+#: How far the upper bound that the ascent's multipliers give may lie above the Chebyshev radius it
+#: reached, for that radius to count as the optimum: far below ``RADIUS_TOL``, which it decides.
+_CHEBYSHEV_GAP = 1e-12
 #: Rows with a smaller norm are constant: 0 ≤ b.
 _ZERO_ROW = 1e-12
 #: Newton steps towards a region's analytic centre.
@@ -84,10 +87,10 @@ def chebyshev(A: np.ndarray, b: np.ndarray,
     """Centre and radius of the largest ball in {θ : A θ ≤ b} (rows of unit norm).
 
     The LP  max r  s.t.  A θ + r 1 ≤ b  is solved by the compiled ascent from θ = ``start`` (default 0;
-    any θ is feasible with r its least slack), where HiGHS took ~25x longer and, at its default
-    tolerances, gave radii up to 6e-8 too large for slivers (which decides full dimension at
-    ``RADIUS_TOL`` = 1e-7). HiGHS solves it when the ascent fails. An empty set has a negative radius;
-    (None, -inf) when no solver settles the LP. The radius is capped at ``_RADIUS_CAP``.
+    any θ is feasible with r its least slack) when its multipliers certify the optimum, where HiGHS
+    took ~25x longer and, at its default tolerances, gave radii up to 6e-8 too large for slivers
+    (full dimension is decided at ``RADIUS_TOL`` = 1e-7). HiGHS solves the rest. An empty set has a
+    negative radius; (None, -inf) when no solver settles the LP. The radius is capped at ``_RADIUS_CAP``.
     """
     A = kernel_array(A)
     b = kernel_array(b)
@@ -511,7 +514,10 @@ def _irredundant(A, beta, cut_tol, cap, max_iter):
 def _chebyshev_from(A, b, start):
     """The Chebyshev LP  max r  s.t.  a_iᵀθ + r ≤ b_i  (unit rows, r ≤ ``_RADIUS_CAP``) by the ascent of
     :func:`_ascend`, from θ = ``start`` with r its least slack (feasible, if negative). Returns
-    (decided, centre, radius); not decided when the ascent fails."""
+    (decided, centre, radius). It is decided only when the ascent's multipliers certify the optimum:
+    λ ≥ 0 on its tight rows with Σ λ_w (a_w, 1) = (0, 1) makes Σ λ_w b_w an upper bound on r, which
+    must meet the r reached within ``_CHEBYSHEV_GAP``. On thin slivers the ascent can stop short of
+    the optimum (MPQP1 #17: 8.0e-8 where the radius is 1.05e-7), and then HiGHS decides."""
     m, n = A.shape
     scale = 1.0 / np.sqrt(2.0)  # rows (a_i, 1) at unit norm, as the ascent's tolerances expect
     M = np.zeros((m + 1, n + 1))
@@ -531,12 +537,25 @@ def _chebyshev_from(A, b, start):
     y[n] = least
     Ay = M @ y
     size = n + 1
-    s, _ = _ascend(M, beta, np.ones(m + 1, np.bool_), m, _RADIUS_CAP, np.inf,
-                   FACET_ASCENT_ITERATIONS_PER_ROW * (m + 1) + FACET_ASCENT_ITERATIONS, y,
-                   np.empty(size, np.int64), 0, np.zeros((size, size)), np.zeros((size, size)),
-                   np.zeros(m + 1, np.bool_), Ay, np.zeros(size), np.zeros(m + 1), np.zeros(size),
-                   np.zeros(size))
-    return s == 0, y[:n].copy(), y[n]
+    W = np.empty(size, np.int64)
+    lam = np.zeros(size)
+    s, k = _ascend(M, beta, np.ones(m + 1, np.bool_), m, _RADIUS_CAP, np.inf,
+                   FACET_ASCENT_ITERATIONS_PER_ROW * (m + 1) + FACET_ASCENT_ITERATIONS, y, W, 0,
+                   np.zeros((size, size)), np.zeros((size, size)), np.zeros(m + 1, np.bool_), Ay,
+                   np.zeros(size), np.zeros(m + 1), np.zeros(size), lam)
+    if s != 0:
+        return False, y[:n].copy(), y[n]
+    residual = np.zeros(size)
+    residual[n] = 1.0
+    upper = 0.0
+    for r in range(k):
+        weight = max(lam[r], 0.0)
+        row = W[r]
+        upper += weight * (beta[row] + (_RADIUS_CAP if row == m else 0.0))
+        for c in range(size):
+            residual[c] -= weight * M[row, c]
+    gap = upper - y[n] + np.sqrt((residual * residual).sum()) * _RADIUS_CAP
+    return gap <= _CHEBYSHEV_GAP * max(1.0, abs(y[n])), y[:n].copy(), y[n]
 
 
 @numba.njit(cache=True)

@@ -267,7 +267,7 @@ class _Explorer:
                         return built
         # The point solve (~10 µs compiled) and the look-up of its active set cost the same at any
         # number of regions, while testing every region found so far grows with them (problems reach
-        # 10⁵ regions and more); that scan is the last resort, for about one crossing in 1500 (MPQP1 #28).
+        # 10⁵ regions and more); that scan is the last resort, for about one crossing in 1400 (MPQP1 #28).
         for attempt in range(_PERTURB_TRIES):
             point = s if attempt == 0 else s + self.rng.uniform(-1, 1, s.size) * RADIUS_TOL * 10
             z, active = self._solve_at(point)
@@ -560,7 +560,7 @@ def solve(
     explorer = _Explorer(scaled, settings, progress)
     found = explorer.run()
     A_f, b_f = explorer.feasible_set()
-    regions = _to_theta_units(found, explorer.algebra, c, d)
+    regions = _to_theta_units(found, explorer.rows, explorer.algebra, c, d)
     F_A, F_b = _rows_to_theta(A_f, b_f, c, d)
     return ExplicitLaw.from_regions(problem, regions, selected, F_A, F_b,
                                     seconds=time.perf_counter() - explorer.started)
@@ -575,10 +575,11 @@ def _rows_to_theta(
 
 
 def _to_theta_units(
-    found: list[_Region], algebra: ActiveSetAlgebra, c: np.ndarray, d: np.ndarray
+    found: list[_Region], rows: _RowStore, algebra: ActiveSetAlgebra, c: np.ndarray, d: np.ndarray
 ) -> list[CriticalRegion]:
-    """The regions found in scaled s = (θ − c)/d, with their laws and value functions rewritten in θ
-    (stacked: per region, numpy's calls on these small matrices cost ~10x their arithmetic)."""
+    """The regions found in scaled s = (θ − c)/d (their rows stacked in ``rows``), with their laws and
+    value functions rewritten in θ; batched over the regions, since numpy's calls on each region's
+    small matrices cost ~10x their arithmetic (MPQP1 #28, 81 473 regions: ~2 s one region at a time)."""
     K_s = np.stack([r.law.K for r in found])
     k_s = np.stack([r.law.k for r in found])
     Q_s, q_s, c_s = algebra.value_functions(K_s, k_s)
@@ -588,10 +589,14 @@ def _to_theta_units(
     Q_v = Q_s * np.outer(1.0 / d, 1.0 / d)
     q_v = q_s / d - Q_v @ c
     c_v = c_s - q_s @ (c / d) + 0.5 * ((c / d) @ Q_s) @ (c / d)
-    regions = []
-    for i, r in enumerate(found):
-        A_r, b_r = _rows_to_theta(r.A, r.b, c, d)
-        L = r.law.L / d
-        regions.append(CriticalRegion(A_r, b_r, r.law.active, K[i], k[i], L, r.law.l - L @ c, Q_v[i], q_v[i],
-                                      float(c_v[i]), c + d * r.center, r.radius))
-    return regions
+    A_s, b_s, ends = rows.view()
+    A_t, b_t = _rows_to_theta(A_s, b_s, c, d)
+    L = np.concatenate([r.law.L for r in found]) / d
+    l = np.concatenate([r.law.l for r in found]) - L @ c
+    multiplier_ends = np.cumsum([len(r.law.active) for r in found])
+    centres = c + d * np.array([r.center for r in found])
+    pieces = zip(found, np.split(A_t, ends[:-1]), np.split(b_t, ends[:-1]), np.split(L, multiplier_ends[:-1]),
+                 np.split(l, multiplier_ends[:-1]), strict=True)
+    return [CriticalRegion(A_r, b_r, r.law.active, K[i], k[i], L_r, l_r, Q_v[i], q_v[i], float(c_v[i]),
+                           centres[i], r.radius)
+            for i, (r, A_r, b_r, L_r, l_r) in enumerate(pieces)]

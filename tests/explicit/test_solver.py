@@ -313,3 +313,36 @@ def test_the_licq_screen_agrees_with_the_singular_values(n: int, k: int, log_gap
     margin = abs(np.log10(sigma[-1] / (LICQ_TOL * max(sigma[0], 1.0))))
     if margin > 1e-6:  # numpy's and LAPACK-in-numba's SVD may round a case on the threshold apart
         assert _independent_rows(A, idx, LICQ_TOL) == expected
+
+
+@given(st.integers(1, 60), st.integers(1, 4), st.integers(1, 3), st.integers(0, 2**32 - 1))
+@settings(max_examples=100, deadline=None)
+def test_merge_laws_matches_the_pairwise_grouping(laws: int, outputs: int, ntheta: int, seed: int) -> None:
+    """merge_laws against comparing each law with every earlier representative: the nearest within
+    LAW_MERGE_TOL · scale (max-abs distance, the first on a tie) or a new representative. Copies are
+    offset by fractions and multiples of the tolerance, so that some fall just inside it and some just
+    outside."""
+    from services.explicit._settings import LAW_MERGE_TOL
+    from services.explicit.law import merge_laws
+
+    rng = np.random.default_rng(seed)
+    base = rng.integers(-2, 3, (max(1, laws // 3), outputs * (ntheta + 1))).astype(float)
+    picked = base[rng.integers(0, base.shape[0], laws)]
+    stacked = picked + rng.choice([0.0, 0.4, 0.9, 1.1, 2.5], (laws, 1)) * LAW_MERGE_TOL * 2.0 \
+        * rng.choice([-1.0, 1.0], picked.shape)
+    K = stacked[:, :outputs * ntheta].reshape(laws, outputs, ntheta)
+    k = stacked[:, outputs * ntheta:]
+    tol = LAW_MERGE_TOL * max(1.0, float(np.abs(stacked).max()))
+    representatives: list[int] = []
+    expected = []
+    for i in range(laws):
+        distances = [float(np.abs(stacked[r] - stacked[i]).max()) for r in representatives]
+        if distances and min(distances) <= tol:
+            expected.append(int(np.argmin(distances)))
+        else:
+            expected.append(len(representatives))
+            representatives.append(i)
+    laws_K, laws_k, law_of_region = merge_laws(K, k)
+    np.testing.assert_array_equal(law_of_region, expected)
+    np.testing.assert_array_equal(laws_K, K[representatives])
+    np.testing.assert_array_equal(laws_k, k[representatives])
