@@ -5,11 +5,13 @@
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 import piqp
 
 from ._lp import linprog_with_duals
 from ._settings import FEASIBILITY_TOL
+from .polytope import kernel_array
 from .problem import MPQP
 
 #: piqp tolerances for point solves; tight, because the active set is read off the solution.
@@ -133,6 +135,11 @@ class FeasibilityTest:
     def __init__(self, problem: MPQP) -> None:
         self.problem = problem
         self._certificates = np.zeros((0, problem.m))
+        self._A = kernel_array(problem.A)
+        self._b = kernel_array(problem.b)
+        self._B = kernel_array(problem.B)
+        self._row_max = kernel_array(np.abs(problem.A).max(axis=1, initial=0.0))
+        self._row_sq = kernel_array(np.sum(problem.A**2, axis=1))
 
     def certainly_infeasible(self, theta: np.ndarray) -> bool:
         """Whether a remembered certificate proves the QP infeasible at θ (no LP is solved)."""
@@ -153,12 +160,10 @@ class FeasibilityTest:
 
     def proves_infeasible(self, w: np.ndarray, theta: np.ndarray) -> bool:
         """Whether w, a candidate Farkas certificate from elsewhere (the dual active-set method), proves
-        the QP infeasible at θ by the bound above."""
-        p = self.problem
-        if not self._valid(w):
-            return False
-        rhs = p.b + p.B @ theta
-        return bool(-(w @ rhs) / (w @ _row_scales(p, rhs)) > FEASIBILITY_TOL)
+        the QP infeasible at θ by the bound above (compiled: the exploration asks it at every point the
+        dual method finds infeasible, ~5 per region of MPQP1 #5, where numpy had taken 67 µs a call)."""
+        return _certificate_bound(kernel_array(w), self._A, self._row_max, self._row_sq, self._b, self._B,
+                                  kernel_array(theta), _CERTIFICATE_TOL) > FEASIBILITY_TOL
 
     def _remember(self, w: np.ndarray) -> None:
         if self._valid(w):
@@ -166,7 +171,45 @@ class FeasibilityTest:
 
     def _valid(self, w: np.ndarray) -> bool:
         """w ≥ 0 with wᵀA zero to rounding: the bound holds for every z only then."""
-        A = self.problem.A
-        residual = np.abs(w @ A).max(initial=0.0)
-        return bool(np.all(w >= 0) and w.any()
-                    and residual <= _CERTIFICATE_TOL * float(np.abs(w) @ np.abs(A).max(axis=1, initial=0.0)))
+        return _is_certificate(kernel_array(w), self._A, self._row_max, _CERTIFICATE_TOL)
+
+
+@numba.njit(cache=True)
+def _is_certificate(w: np.ndarray, A: np.ndarray, row_max: np.ndarray, tol: float) -> bool:
+    """w ≥ 0, w ≠ 0 and max_j |(wᵀA)_j| ≤ tol · Σ_i w_i max_j |A_ij|."""
+    m, n = A.shape
+    weight = 0.0
+    nonzero = False
+    for i in range(m):
+        if w[i] < 0.0:
+            return False
+        nonzero = nonzero or w[i] != 0.0
+        weight += w[i] * row_max[i]
+    if not nonzero:
+        return False
+    for j in range(n):
+        acc = 0.0
+        for i in range(m):
+            acc += w[i] * A[i, j]
+        if abs(acc) > tol * weight:
+            return False
+    return True
+
+
+@numba.njit(cache=True)
+def _certificate_bound(w: np.ndarray, A: np.ndarray, row_max: np.ndarray, row_sq: np.ndarray, b: np.ndarray,
+                       B: np.ndarray, theta: np.ndarray, tol: float) -> float:
+    """The lower bound −wᵀ(b + Bθ) / wᵀs(θ) on the feasibility LP's t*(θ) that a certificate w gives
+    (row scales s_i = |(A_i, b_i + B_iθ)|, 1 where that is 0); −inf when w is no certificate."""
+    if not _is_certificate(w, A, row_max, tol):
+        return -np.inf
+    numerator = 0.0
+    denominator = 0.0
+    for i in range(b.size):
+        rhs = b[i]
+        for c in range(theta.size):
+            rhs += B[i, c] * theta[c]
+        scale = np.sqrt(row_sq[i] + rhs * rhs)
+        numerator -= w[i] * rhs
+        denominator += w[i] * (scale if scale > 0.0 else 1.0)
+    return numerator / denominator

@@ -346,3 +346,36 @@ def test_merge_laws_matches_the_pairwise_grouping(laws: int, outputs: int, nthet
     np.testing.assert_array_equal(law_of_region, expected)
     np.testing.assert_array_equal(laws_K, K[representatives])
     np.testing.assert_array_equal(laws_k, k[representatives])
+
+
+@given(st.integers(1, 4), st.integers(2, 12), st.integers(1, 3), st.integers(0, 2**32 - 1))
+@settings(max_examples=100, deadline=None)
+def test_compiled_certificate_check_matches_the_farkas_bound(nz: int, m: int, ntheta: int, seed: int) -> None:
+    """FeasibilityTest.proves_infeasible (compiled) against the bound written out in numpy: w ≥ 0, w ≠ 0,
+    |wᵀA| ≤ 1e-12 · Σ w_i max_j |A_ij|, then −wᵀ(b + Bθ) / Σ w_i |(A_i, b_i + B_iθ)| > FEASIBILITY_TOL.
+    Candidates are exact null vectors of Aᵀ made non-negative where they can be, random vectors
+    (mostly no certificate) and vectors with a negative entry."""
+    from services.explicit._settings import FEASIBILITY_TOL
+    from services.explicit.online import FeasibilityTest
+
+    rng = np.random.default_rng(seed)
+    # rows in ± pairs, so that w = (1, 1) on a pair is an exact certificate: (a) + (−a) = 0
+    half = rng.standard_normal((max(1, m // 2), nz))
+    A = np.vstack([half, -half])
+    problem = MPQP(np.eye(nz), np.zeros(nz), np.zeros((nz, ntheta)), A, rng.normal(size=A.shape[0]),
+                   rng.normal(size=(A.shape[0], ntheta)), -np.ones(ntheta), np.ones(ntheta))
+    test = FeasibilityTest(problem)
+    k = half.shape[0]
+    for _ in range(20):
+        pair = rng.integers(0, k)
+        candidates = [np.zeros(A.shape[0]), rng.uniform(0, 1, A.shape[0]), rng.normal(size=A.shape[0])]
+        candidates[0][[pair, pair + k]] = rng.uniform(0.1, 2.0)
+        theta = rng.uniform(-1, 1, ntheta)
+        for w in candidates:
+            rhs = problem.b + problem.B @ theta
+            valid = (np.all(w >= 0) and w.any() and np.abs(w @ A).max()
+                     <= 1e-12 * float(np.abs(w) @ np.abs(A).max(axis=1)))
+            scale = np.sqrt(np.sum(A**2, axis=1) + rhs**2)
+            bound = -(w @ rhs) / (w @ np.where(scale > 0, scale, 1.0)) if valid else -np.inf
+            if abs(bound - FEASIBILITY_TOL) > 1e-12:  # the two summation orders may round a tie apart
+                assert test.proves_infeasible(w, theta) == (bound > FEASIBILITY_TOL)
