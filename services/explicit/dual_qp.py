@@ -84,7 +84,7 @@ class DualActiveSetQP:
             DUAL_QP_FEASIBILITY, DUAL_QP_DEPENDENT, DUAL_QP_COMBINATION, DUAL_QP_MULTIPLIER, _CANDIDATE_SLACK,
             _SUPPORT_MULTIPLIER)
         if status == OPTIMAL:
-            return DualResult(OPTIMAL, z, tuple(sorted(int(i) for i in active[:k])) if strict else None, None)
+            return DualResult(OPTIMAL, z, tuple(sorted(active[:k].tolist())) if strict else None, None)
         if status == INFEASIBLE:
             return DualResult(INFEASIBLE, None, None, certificate)
         return DualResult(UNSETTLED, None, None, None)

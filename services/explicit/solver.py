@@ -155,8 +155,10 @@ class _Region:
     law: ActiveSetLaw
     A: np.ndarray  # irredundant, unit-norm rows (scaled units)
     b: np.ndarray
-    kind: np.ndarray  # 0 primal row, 1 dual row, 2 parameter-set row
-    index: np.ndarray  # the constraint (or parameter row) each row comes from
+    # Per row, as lists (each crossing reads one entry): 0 primal row, 1 dual row, 2 parameter-set row;
+    # and the constraint (or parameter row) it comes from.
+    kinds: list[int]
+    indices: list[int]
     center: np.ndarray
     radius: float
 
@@ -232,9 +234,9 @@ class _Explorer:
             if self._contains(other, center, tol=-0.5 * radius):
                 self.region_of_active[active] = other
                 return other
-        kind = np.concatenate([law.row_kind, self._parameter_kind])[rows]
-        index = np.concatenate([law.row_index, self._parameter_index])[rows]
-        region = _Region(law, A, b, kind, index, center, radius)
+        kinds = np.concatenate([law.row_kind, self._parameter_kind])[rows].tolist()
+        indices = np.concatenate([law.row_index, self._parameter_index])[rows].tolist()
+        region = _Region(law, A, b, kinds, indices, center, radius)
         self.regions.append(region)
         number = len(self.regions) - 1
         self.rows.append(region.A, region.b)
@@ -316,7 +318,7 @@ class _Explorer:
     def _cross(self, number: int, row: int) -> None:
         region = self.regions[number]
         normal = region.A[row]
-        kind, index = int(region.kind[row]), int(region.index[row])
+        kind, index = region.kinds[row], region.indices[row]
         if kind == 2:
             self.boundary.append((normal, float(region.b[row])))
             return
@@ -380,7 +382,8 @@ class _Explorer:
         here, there = self.regions[number], self.regions[neighbour]
         points = self._facet_points[neighbour]
         back = _rows_back_across(there.A, there.b, points, here.A, here.b, row, _TOUCH_TOL)
-        self._crossed.update((neighbour, r) for r in back.tolist())
+        if back.size:
+            self._crossed.update((neighbour, r) for r in back.tolist())
 
     def _seed(self, s: np.ndarray) -> bool:
         """Start (or restart) the exploration from a point; False when s is infeasible."""
