@@ -322,10 +322,12 @@ class _Explorer:
         if kind == 2:
             self.boundary.append((normal, float(region.b[row])))
             return
-        # Only the facets crossed (about one in six: the rest lead back into a known region) are centred.
-        point = polytope.facet_centre(region.A, region.b, row, self._facet_points[number][row])
         active = set(region.law.active)
         guess = tuple(sorted(active | {index})) if kind == 0 else tuple(sorted(active - {index}))
+        if self._across_to_known(number, row, guess, kind == 1):
+            return
+        # Only the facets crossed (about one in six: the rest lead back into a known region) are centred.
+        point = polytope.facet_centre(region.A, region.b, row, self._facet_points[number][row])
         for step in _STEPS:
             s = point + step * normal
             if not self._in_parameter_set(s):
@@ -354,6 +356,25 @@ class _Explorer:
         # The neighbour found at the smallest step still does not reach the facet: a sliver thinner
         # than that step lies between. It is found only if another facet or the coverage pass leads
         # into it; such slivers are why a region count can differ from another solver's.
+
+    def _across_to_known(self, number: int, row: int, guess: tuple[int, ...], independent: bool) -> bool:
+        """Settle the crossing of facet ``row`` of region ``number`` at the facet's own point (found with
+        the facets), without centring it, when the region of the combinatorial neighbour ``guess`` is
+        known and holds both that point (to ``_TOUCH_TOL``) and the first step across it: as
+        :meth:`_cross_facet` settles it at the centre. Whether it did."""
+        known = self.region_of_active.get(guess)
+        if known is None:
+            return False
+        region = self.regions[number]
+        point = self._facet_points[number][row]
+        s = point + _STEPS[0] * region.A[row]
+        if not (self._in_parameter_set(s) and self._contains(known, s)
+                and self._contains(known, point, tol=_TOUCH_TOL)):
+            return False
+        self._skip_way_back(known, number, row)
+        if self.regions[known].law.active != guess:
+            self._build_sliver(guess, point, independent)
+        return True
 
     def _build_sliver(self, guess: tuple[int, ...], point: np.ndarray, independent: bool) -> None:
         """Build the combinatorial neighbour ``guess`` of a facet when its law holds at the facet point,
