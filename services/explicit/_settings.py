@@ -71,6 +71,9 @@ FACET_DEGENERATE_STEP = 1e-14
 FACET_RAY_TIE = 1e-12
 #: Relative pivot below which Gaussian elimination reports a singular matrix.
 FACET_PIVOT = 1e-14
+#: Coefficient c_k (of a_i = Σ_k c_k a_k over a full active set) above which row k can leave when row i
+#: enters; the exchange it predicts is only a guess, checked against the regions before it is used.
+EXCHANGE_COEFFICIENT = 1e-12
 #: Fraction of the distance to the nearest row that one Newton step may travel.
 FACET_NEWTON_DAMPING = 0.9
 #: Newton decrement below which the analytic-centre iteration stops.

@@ -77,6 +77,11 @@ class DualActiveSetQP:
         self._F = kernel_array(problem.F)
         self._max_iter = DUAL_QP_ITERATIONS_PER_ROW * (problem.m + problem.nz) + 10
 
+    @property
+    def gram(self) -> np.ndarray:
+        """G = A H⁻¹ Aᵀ, the constraints' Gram matrix in the metric of H⁻¹."""
+        return self._G
+
     def __call__(self, theta: np.ndarray) -> DualResult:
         status, z, active, k, certificate, strict = _dual_active_set(
             self._G, self._Hinv_A, self._A, self._A_abs, self._b, self._B, self._H, self._f, self._F,

@@ -23,7 +23,7 @@ import numpy as np
 
 from . import polytope
 from ._lp import linprog
-from ._settings import FACET_STEP, MEMBERSHIP_TOL, RADIUS_TOL, SolverSettings
+from ._settings import EXCHANGE_COEFFICIENT, FACET_STEP, MEMBERSHIP_TOL, RADIUS_TOL, SolverSettings
 from .active_set import ActiveSetAlgebra, ActiveSetLaw
 from .dual_qp import INFEASIBLE, OPTIMAL, DualActiveSetQP, DualResult
 from .errors import InfeasibleProblemError, InvalidProblemError, RegionLimitExceeded, TimeLimitExceeded
@@ -127,6 +127,36 @@ def _first_containing(A: np.ndarray, b: np.ndarray, ends: np.ndarray, s: np.ndar
             return r
         start = ends[r]
     return -1
+
+
+@numba.njit(cache=True)
+def _leaving_row(G, active, entering, L, l, theta, coefficient_tol):
+    """The row j of the active set 𝒜 that leaves when row i = ``entering`` becomes active at θ, or −1 when
+    none can. With G = A H⁻¹ Aᵀ, adding row i with multiplier μ ≥ 0 keeps z on the rows of 𝒜 when
+    λ'_𝒜 = λ_𝒜(θ) − μ c, c = G_𝒜𝒜⁻¹ G_𝒜i (for a full 𝒜 simply a_i = Σ_k c_k a_k), so the first
+    multiplier to reach zero as μ grows is j = argmin over c_k > ``coefficient_tol`` of λ_k(θ) / c_k,
+    with λ(θ) = L θ + l: the ratio test of an active-set exchange."""
+    n = active.size
+    M = np.empty((n, n))
+    rhs = np.empty(n)
+    for r in range(n):
+        rhs[r] = G[active[r], entering]
+        for k in range(n):
+            M[r, k] = G[active[r], active[k]]
+    solved, c = polytope.solve_dense(M, rhs)
+    if not solved:
+        return -1
+    best = np.inf
+    leaving = -1
+    for k in range(n):
+        if c[k] > coefficient_tol:
+            lam = l[k]
+            for t in range(theta.size):
+                lam += L[k, t] * theta[t]
+            if lam / c[k] < best:
+                best = lam / c[k]
+                leaving = active[k]
+    return leaving
 
 
 @numba.njit(cache=True)
@@ -324,7 +354,7 @@ class _Explorer:
             return
         active = set(region.law.active)
         guess = tuple(sorted(active | {index})) if kind == 0 else tuple(sorted(active - {index}))
-        if self._across_to_known(number, row, guess, kind == 1):
+        if self._across_to_known(number, row, index, guess, kind == 1):
             return
         # Only the facets crossed (about one in six: the rest lead back into a known region) are centred.
         point = polytope.facet_centre(region.A, region.b, row, self._facet_points[number][row])
@@ -357,15 +387,27 @@ class _Explorer:
         # than that step lies between. It is found only if another facet or the coverage pass leads
         # into it; such slivers are why a region count can differ from another solver's.
 
-    def _across_to_known(self, number: int, row: int, guess: tuple[int, ...], independent: bool) -> bool:
-        """Settle the crossing of facet ``row`` of region ``number`` at the facet's own point (found with
-        the facets), without centring it, when the region of the combinatorial neighbour ``guess`` is
-        known and holds both that point (to ``_TOUCH_TOL``) and the first step across it: as
-        :meth:`_cross_facet` settles it at the centre. Whether it did."""
+    def _across_to_known(self, number: int, row: int, index: int, guess: tuple[int, ...],
+                         independent: bool) -> bool:
+        """Settle the crossing of facet ``row`` (of constraint ``index``) of region ``number`` at the
+        facet's own point (found with the facets), without centring it, when the region of the
+        combinatorial neighbour is known and holds both that point (to ``_TOUCH_TOL``) and the first
+        step across it: as :meth:`_cross_facet` settles it at the centre. Whether it did.
+
+        The neighbour is ``guess`` or, when constraint i enters and 𝒜 ∪ {i} is not known, the exchange
+        𝒜 ∪ {i} ∖ {j} that :func:`_leaving_row` predicts. Most crossings of MPQP1 #37 (97 541 of 198 681)
+        are exchanges into a full active set (|𝒜| = n_z, so 𝒜 ∪ {i} fails LICQ); of #62, 23 512 are
+        exchanges into smaller ones, 12 895 of them where a_i is a combination of 𝒜's rows."""
+        region = self.regions[number]
         known = self.region_of_active.get(guess)
+        active = region.law.active
+        if known is None and region.kinds[row] == 0 and active:
+            leaving = _leaving_row(self.dual_qp.gram, np.array(active, dtype=np.int64), index, region.law.L,
+                                   region.law.l, self._facet_points[number][row], EXCHANGE_COEFFICIENT)
+            if leaving >= 0:
+                known = self.region_of_active.get(tuple(sorted({*active, index} - {leaving})))
         if known is None:
             return False
-        region = self.regions[number]
         point = self._facet_points[number][row]
         s = point + _STEPS[0] * region.A[row]
         if not (self._in_parameter_set(s) and self._contains(known, s)

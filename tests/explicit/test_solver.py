@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from services.explicit import (
@@ -19,6 +19,8 @@ from services.explicit import (
     TimeLimitExceeded,
     solve,
 )
+from services.explicit._settings import EXCHANGE_COEFFICIENT
+from services.explicit.solver import _leaving_row
 from tests.explicit.oracle import kkt_residual
 
 
@@ -379,3 +381,33 @@ def test_compiled_certificate_check_matches_the_farkas_bound(nz: int, m: int, nt
             bound = -(w @ rhs) / (w @ np.where(scale > 0, scale, 1.0)) if valid else -np.inf
             if abs(bound - FEASIBILITY_TOL) > 1e-12:  # the two summation orders may round a tie apart
                 assert test.proves_infeasible(w, theta) == (bound > FEASIBILITY_TOL)
+
+
+@given(st.integers(1, 4), st.integers(0, 2**32 - 1))
+@settings(max_examples=80, deadline=None)
+def test_the_predicted_exchange_is_the_one_optimal_active_set_across_the_facet(nz: int, seed: int) -> None:
+    """Row i enters a full active set 𝒜 (|𝒜| = n_z) at a point z* where it is just active with a zero
+    multiplier. Tightened by t, the QP's optimum has active set 𝒜 ∪ {i} ∖ {j}: of the n_z candidates,
+    solved exactly by their KKT systems, the one whose z is feasible and multipliers non-negative must
+    be the j that the ratio test of ``_leaving_row`` predicts."""
+    rng = np.random.default_rng(seed)
+    rows = rng.normal(size=(nz + 1, nz))
+    assume(np.linalg.cond(rows[:nz]) < 1e3)
+    root = rng.normal(size=(nz, nz))
+    H = root @ root.T + nz * np.eye(nz)
+    z_star = rng.normal(size=nz)
+    multipliers = rng.uniform(0.5, 2.0, nz)
+    f = -H @ z_star - rows[:nz].T @ multipliers
+    gram = rows @ np.linalg.solve(H, rows.T)
+    leaving = _leaving_row(gram, np.arange(nz, dtype=np.int64), nz, np.zeros((nz, 1)), multipliers,
+                           np.zeros(1), EXCHANGE_COEFFICIENT)
+    bounds = rows @ z_star - np.r_[np.zeros(nz), 1e-6]
+    optimal = []
+    for k in range(nz):
+        working = [r for r in range(nz + 1) if r != k]
+        kkt = np.block([[H, rows[working].T], [rows[working], np.zeros((nz, nz))]])
+        solution = np.linalg.solve(kkt, np.r_[-f, bounds[working]])
+        z, duals = solution[:nz], solution[nz:]
+        if np.all(rows @ z <= bounds + 1e-9) and np.all(duals >= -1e-9):
+            optimal.append(k)
+    assert optimal == ([leaving] if leaving >= 0 else []), (optimal, leaving)
