@@ -71,8 +71,9 @@ FACET_DEGENERATE_STEP = 1e-14
 FACET_RAY_TIE = 1e-12
 #: Relative pivot below which Gaussian elimination reports a singular matrix.
 FACET_PIVOT = 1e-14
-#: Coefficient c_k (of a_i = Σ_k c_k a_k over a full active set) above which row k can leave when row i
-#: enters; the exchange it predicts is only a guess, checked against the regions before it is used.
+#: Coefficient c_k of the ratio test (c = G_𝒜𝒜⁻¹ G_𝒜i; over a full active set a_i = Σ_k c_k a_k) above
+#: which row k can leave when row i enters; the exchange it predicts is only a guess, checked against
+#: the regions before it is used.
 EXCHANGE_COEFFICIENT = 1e-12
 #: Fraction of the distance to the nearest row that one Newton step may travel.
 FACET_NEWTON_DAMPING = 0.9

@@ -395,9 +395,9 @@ class _Explorer:
         step across it: as :meth:`_cross_facet` settles it at the centre. Whether it did.
 
         The neighbour is ``guess`` or, when constraint i enters and 𝒜 ∪ {i} is not known, the exchange
-        𝒜 ∪ {i} ∖ {j} that :func:`_leaving_row` predicts. Most crossings of MPQP1 #37 (97 541 of 198 681)
-        are exchanges into a full active set (|𝒜| = n_z, so 𝒜 ∪ {i} fails LICQ); of #62, 23 512 are
-        exchanges into smaller ones, 12 895 of them where a_i is a combination of 𝒜's rows."""
+        𝒜 ∪ {i} ∖ {j} that :func:`_leaving_row` predicts. About half the crossings of MPQP1 #37 (97 541
+        of 198 681) are exchanges into a full active set (|𝒜| = n_z, so 𝒜 ∪ {i} fails LICQ); of #62,
+        23 512 are exchanges into smaller ones, 12 895 of them where a_i is a combination of 𝒜's rows."""
         region = self.regions[number]
         known = self.region_of_active.get(guess)
         active = region.law.active
