@@ -354,9 +354,9 @@ class _Explorer:
             return
         active = set(region.law.active)
         guess = tuple(sorted(active | {index})) if kind == 0 else tuple(sorted(active - {index}))
-        if self._across_to_known(number, row, index, guess, kind == 1):
+        if self._across_to_known(number, row, kind, index, guess):
             return
-        # Only the facets crossed (about one in six: the rest lead back into a known region) are centred.
+        # The rest start from the facet's centre, away from its boundary.
         point = polytope.facet_centre(region.A, region.b, row, self._facet_points[number][row])
         for step in _STEPS:
             s = point + step * normal
@@ -387,12 +387,11 @@ class _Explorer:
         # than that step lies between. It is found only if another facet or the coverage pass leads
         # into it; such slivers are why a region count can differ from another solver's.
 
-    def _across_to_known(self, number: int, row: int, index: int, guess: tuple[int, ...],
-                         independent: bool) -> bool:
-        """Settle the crossing of facet ``row`` (of constraint ``index``) of region ``number`` at the
-        facet's own point (found with the facets), without centring it, when the region of the
-        combinatorial neighbour is known and holds both that point (to ``_TOUCH_TOL``) and the first
-        step across it: as :meth:`_cross_facet` settles it at the centre. Whether it did.
+    def _across_to_known(self, number: int, row: int, kind: int, index: int, guess: tuple[int, ...]) -> bool:
+        """Settle the crossing of facet ``row`` (of ``kind``, from constraint ``index``) of region
+        ``number`` at the facet's own point (found with the facets), without centring it, when the
+        region of the combinatorial neighbour is known and holds both that point (to ``_TOUCH_TOL``)
+        and the first step across it: as :meth:`_cross` settles it at the centre. Whether it did.
 
         The neighbour is ``guess`` or, when constraint i enters and 𝒜 ∪ {i} is not known, the exchange
         𝒜 ∪ {i} ∖ {j} that :func:`_leaving_row` predicts. About half the crossings of MPQP1 #37 (97 541
@@ -401,7 +400,7 @@ class _Explorer:
         region = self.regions[number]
         known = self.region_of_active.get(guess)
         active = region.law.active
-        if known is None and region.kinds[row] == 0 and active:
+        if known is None and kind == 0 and active:
             leaving = _leaving_row(self.dual_qp.gram, np.array(active, dtype=np.int64), index, region.law.L,
                                    region.law.l, self._facet_points[number][row], EXCHANGE_COEFFICIENT)
             if leaving >= 0:
@@ -415,7 +414,7 @@ class _Explorer:
             return False
         self._skip_way_back(known, number, row)
         if self.regions[known].law.active != guess:
-            self._build_sliver(guess, point, independent)
+            self._build_sliver(guess, point, independent=kind == 1)
         return True
 
     def _build_sliver(self, guess: tuple[int, ...], point: np.ndarray, independent: bool) -> None:
