@@ -75,31 +75,54 @@ def _rounded_law(K: np.ndarray, k: np.ndarray) -> np.ndarray:
 
 class _RowStore:
     """The rows of every region found so far, region after region, in buffers that grow geometrically
-    (amortised O(1) append); region r's rows end (exclusive) at ``ends[r]``."""
+    (amortised O(1) append); region r's rows end (exclusive) at ``ends[r]``. With each row, a point
+    of its facet and whether the facet's crossing is settled already (it leads back into a known
+    region), which the compiled kernels read and set for a region's facets at once."""
 
     def __init__(self, ntheta: int) -> None:
         self._A = np.empty((256, ntheta))
         self._b = np.empty(256)
+        self._points = np.empty((256, ntheta))
+        self._crossed = np.empty(256, dtype=np.bool_)
         self._ends = np.empty(64, dtype=np.int64)
         self._size = 0
         self._regions = 0
 
-    def append(self, A: np.ndarray, b: np.ndarray) -> None:
+    def append(self, A: np.ndarray, b: np.ndarray, points: np.ndarray) -> None:
         end = self._size + b.size
         if end > self._b.size:
             capacity = max(2 * self._b.size, end)
             self._A = np.resize(self._A, (capacity, self._A.shape[1]))
             self._b = np.resize(self._b, capacity)
+            self._points = np.resize(self._points, (capacity, self._points.shape[1]))
+            self._crossed = np.resize(self._crossed, capacity)
         if self._regions == self._ends.size:
             self._ends = np.resize(self._ends, 2 * self._ends.size)
         self._A[self._size:end] = A
         self._b[self._size:end] = b
+        self._points[self._size:end] = points
+        self._crossed[self._size:end] = False
         self._ends[self._regions] = end
         self._size = end
         self._regions += 1
 
     def view(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return self._A[:self._size], self._b[:self._size], self._ends[:self._regions]
+
+    def facets(self) -> tuple[np.ndarray, np.ndarray]:
+        """The facet points and the crossed flags, row by row as in :meth:`view` (the flags writable)."""
+        return self._points[:self._size], self._crossed[:self._size]
+
+    def points(self, region: int) -> np.ndarray:
+        """The facet points of a region, one per row."""
+        return self._points[self._start(region):self._ends[region]]
+
+    def uncrossed(self, region: int) -> list[int]:
+        """The rows of a region whose crossing is not settled yet."""
+        return np.flatnonzero(~self._crossed[self._start(region):self._ends[region]]).tolist()
+
+    def _start(self, region: int) -> int:
+        return 0 if region == 0 else int(self._ends[region - 1])
 
     def first_containing(self, s: np.ndarray, tol: float) -> int | None:
         """The first region (in the order found) whose rows s violates by at most ``tol``, or None."""
@@ -160,24 +183,63 @@ def _leaving_row(G, active, entering, L, l, theta, coefficient_tol):
 
 
 @numba.njit(cache=True)
-def _rows_back_across(A: np.ndarray, b: np.ndarray, points: np.ndarray, A_here: np.ndarray,
-                      b_here: np.ndarray, row: int, tol: float) -> np.ndarray:
-    """The rows of a neighbour {A s ≤ b} on the hyperplane of row ``row`` of {A_here s ≤ b_here}, with the
-    opposite normal (equal to ``_PLANE_DECIMALS`` decimals: two regions compute a shared facet from
-    different laws), whose facet ``points`` the region here contains within ``tol``."""
-    found = np.empty(b.size, np.int64)
-    count = 0
+def _leaving_rows(G, active, rows, entering, L, l, points, coefficient_tol):
+    """:func:`_leaving_row` for each facet ``rows[q]`` of a region, whose constraint ``entering[q]``
+    enters at the facet's point ``points[rows[q]]``: one call per region instead of one per facet."""
+    leaving = np.empty(rows.size, np.int64)
+    for q in range(rows.size):
+        leaving[q] = _leaving_row(G, active, entering[q], L, l, points[rows[q]], coefficient_tol)
+    return leaving
+
+
+@numba.njit(cache=True)
+def _settled_at_facets(A, b, ends, points, crossed, number, known, stands, rows, P, p, step, touch_tol,
+                       membership_tol):
+    """For each facet ``rows[q]`` of region ``number`` of the store (A, b, ends, points, crossed) with a
+    known neighbour ``known[q]`` (−1 for none): whether the neighbour holds the facet's point within
+    ``touch_tol`` and the first step across it, s = point + ``step`` a_row, which must lie in the
+    parameter set {P s ≤ p} (both within ``membership_tol``). Where it does and the answer
+    ``stands[q]`` (does not change as regions are added), the neighbour's facets back into region
+    ``number`` are marked crossed (:func:`_mark_way_back`)."""
+    settled = np.zeros(rows.size, np.bool_)
+    here = 0 if number == 0 else ends[number - 1]
+    s = np.empty(A.shape[1])
+    for q in range(rows.size):
+        r = known[q]
+        if r < 0:
+            continue
+        row = here + rows[q]
+        for c in range(s.size):
+            s[c] = points[row, c] + step * A[row, c]
+        start = 0 if r == 0 else ends[r - 1]
+        A_r = A[start:ends[r]]
+        b_r = b[start:ends[r]]
+        settled[q] = (polytope.max_violation(P, p, s) <= membership_tol
+                      and polytope.max_violation(A_r, b_r, s) <= membership_tol
+                      and polytope.max_violation(A_r, b_r, points[row]) <= touch_tol)
+        if settled[q] and stands[q]:
+            _mark_way_back(A, b, ends, points, crossed, r, number, rows[q], touch_tol)
+    return settled
+
+
+@numba.njit(cache=True)
+def _mark_way_back(A, b, ends, points, crossed, neighbour, number, row, tol):
+    """Set ``crossed`` for the rows of region ``neighbour`` of the store (A, b, ends, points) that lie on
+    the hyperplane of row ``row`` of region ``number`` with the opposite normal (equal to
+    ``_PLANE_DECIMALS`` decimals: two regions compute a shared facet from different laws), and whose
+    facet points region ``number`` contains within ``tol``: crossing them steps back into it."""
+    here = 0 if number == 0 else ends[number - 1]
+    A_here = A[here:ends[number]]
+    b_here = b[here:ends[number]]
     n = A.shape[1]
-    for r in range(b.size):
+    for r in range(0 if neighbour == 0 else ends[neighbour - 1], ends[neighbour]):
         same = round(b[r], _PLANE_DECIMALS) == -round(b_here[row], _PLANE_DECIMALS)
         for c in range(n):
             if not same:
                 break
             same = round(A[r, c], _PLANE_DECIMALS) == -round(A_here[row, c], _PLANE_DECIMALS)
         if same and polytope.max_violation(A_here, b_here, points[r]) <= tol:
-            found[count] = r
-            count += 1
-    return found[:count]
+            crossed[r] = True
 
 
 @dataclass
@@ -217,9 +279,6 @@ class _Explorer:
         self.region_of_active: dict[tuple[int, ...], int] = {}
         self.regions_of_law: dict[bytes, list[int]] = {}
         self.rng = np.random.default_rng(0)
-        self._facet_points: dict[int, np.ndarray] = {}
-        # Facets (region, row) whose crossing would only lead back into a region already known.
-        self._crossed: set[tuple[int, int]] = set()
         self._support_offsets: dict[tuple[bytes, float], float | None] = {}
         self._last_guess: tuple[tuple[int, ...] | None, ActiveSetLaw | None] = (None, None)
 
@@ -269,10 +328,9 @@ class _Explorer:
         region = _Region(law, A, b, kinds, indices, center, radius)
         self.regions.append(region)
         number = len(self.regions) - 1
-        self.rows.append(region.A, region.b)
+        self.rows.append(region.A, region.b, facet_points)
         self.region_of_active[active] = number
         self.regions_of_law.setdefault(key, []).append(number)
-        self._facet_points[number] = facet_points
         self.queue.append(number)
         self._queued_facets += rows.size
         self._check_limits()
@@ -345,19 +403,91 @@ class _Explorer:
         return polytope.max_violation(r.A, r.b, s) <= tol
 
     # -- exploration --------------------------------------------------------------------------
-    def _cross(self, number: int, row: int) -> None:
+    def _cross_facets(self, number: int) -> None:
+        """Cross, in row order, every facet of region ``number`` not marked as leading back.
+
+        The crossings into regions already known (most of them) are tested for all facets at once
+        (:meth:`_across_to_known`), since each one alone cost more in calls than in arithmetic. A
+        crossing that builds a region can make a later facet's neighbour known, so after one the later
+        facets whose answer could change are tested again, one by one: the regions found, and their
+        order, are those of crossing each facet in turn.
+        """
+        region = self.regions[number]
+        active = set(region.law.active)
+        rows, guesses = self.rows.uncrossed(number), []
+        for row in rows:
+            kind, index = region.kinds[row], region.indices[row]
+            if kind == 2:
+                guess = None
+            else:
+                guess = tuple(sorted(active | {index})) if kind == 0 else tuple(sorted(active - {index}))
+            guesses.append(guess)
+        known_before = len(self.region_of_active)
+        answers = zip(rows, guesses, *self._across_to_known(number, rows, guesses), strict=True)
+        for row, guess, neighbour, tested, exchange in answers:
+            if guess is None:
+                self.boundary.append((region.A[row], float(region.b[row])))
+                continue
+            if (tested < 0 or exchange is not None) and len(self.region_of_active) != known_before and (
+                    guess in self.region_of_active
+                    or (exchange is not None and self.region_of_active.get(exchange, -1) != tested)):
+                (neighbour,), (tested,), (exchange,) = self._across_to_known(number, [row], [guess])
+            if neighbour >= 0:
+                if exchange is not None:  # else the way back is marked already
+                    self._skip_way_back(neighbour, number, row)
+                if self.regions[neighbour].law.active != guess:
+                    self._build_sliver(guess, self.rows.points(number)[row],
+                                       independent=region.kinds[row] == 1)
+            else:
+                self._cross_from_centre(number, row, guess)
+
+    def _across_to_known(
+        self, number: int, rows: list[int], guesses: list[tuple[int, ...] | None]
+    ) -> tuple[list[int], list[int], list[tuple[int, ...] | None]]:
+        """For each facet ``rows[q]`` of region ``number`` with the combinatorial neighbour ``guesses[q]``
+        (None: a facet of the parameter set), the known region that settles its crossing at the facet's
+        own point (found with the facets), without centring it, or −1: a region that holds both that
+        point (to ``_TOUCH_TOL``) and the first step across it, as :meth:`_cross_from_centre` settles a
+        crossing at the centre. Also the region tested (−1: none) and the exchange it came from (None:
+        the guess): the answer changes with the regions added only when the guess, or that exchange,
+        finds another region.
+
+        The neighbour is the guess or, when constraint i enters and 𝒜 ∪ {i} is not known, the exchange
+        𝒜 ∪ {i} ∖ {j} that :func:`_leaving_row` predicts. About half the crossings of MPQP1 #37 (97 541
+        of 198 681) are exchanges into a full active set (|𝒜| = n_z, so 𝒜 ∪ {i} fails LICQ); of #62,
+        23 512 are exchanges into smaller ones, 12 895 of them where a_i is a combination of 𝒜's rows."""
+        region = self.regions[number]
+        active = region.law.active
+        known = [-1 if guess is None else self.region_of_active.get(guess, -1) for guess in guesses]
+        exchanges: list[tuple[int, ...] | None] = [None] * len(rows)
+        entering = [q for q, (k, guess) in enumerate(zip(known, guesses, strict=True))
+                    if k < 0 and guess is not None and region.kinds[rows[q]] == 0]
+        points = self.rows.points(number)
+        if entering and active:
+            leaving = _leaving_rows(self.dual_qp.gram, np.array(active, dtype=np.int64),
+                                    np.array([rows[q] for q in entering], dtype=np.int64),
+                                    np.array([region.indices[rows[q]] for q in entering], dtype=np.int64),
+                                    region.law.L, region.law.l, points, EXCHANGE_COEFFICIENT)
+            for q, j in zip(entering, leaving.tolist(), strict=True):
+                if j >= 0:
+                    exchanges[q] = tuple(sorted({*active, region.indices[rows[q]]} - {j}))
+                    known[q] = self.region_of_active.get(exchanges[q], -1)
+        if not any(k >= 0 for k in known):
+            return known, known, exchanges
+        A, b, ends = self.rows.view()
+        stands = np.array([k >= 0 and exchange is None for k, exchange in zip(known, exchanges, strict=True)])
+        settled = _settled_at_facets(A, b, ends, *self.rows.facets(), number, np.array(known, dtype=np.int64),
+                                     stands, np.array(rows, dtype=np.int64), self.P, self.p, _STEPS[0],
+                                     _TOUCH_TOL, MEMBERSHIP_TOL)
+        return [k if ok else -1 for k, ok in zip(known, settled.tolist(), strict=True)], known, exchanges
+
+    def _cross_from_centre(self, number: int, row: int, guess: tuple[int, ...]) -> None:
+        """Cross facet ``row`` of region ``number`` (of combinatorial neighbour ``guess``) from the facet's
+        centre, away from its boundary, by steps that shrink until the region found touches the facet."""
         region = self.regions[number]
         normal = region.A[row]
-        kind, index = region.kinds[row], region.indices[row]
-        if kind == 2:
-            self.boundary.append((normal, float(region.b[row])))
-            return
-        active = set(region.law.active)
-        guess = tuple(sorted(active | {index})) if kind == 0 else tuple(sorted(active - {index}))
-        if self._across_to_known(number, row, kind, index, guess):
-            return
-        # The rest start from the facet's centre, away from its boundary.
-        point = polytope.facet_centre(region.A, region.b, row, self._facet_points[number][row])
+        kind = region.kinds[row]
+        point = polytope.facet_centre(region.A, region.b, row, self.rows.points(number)[row])
         for step in _STEPS:
             s = point + step * normal
             if not self._in_parameter_set(s):
@@ -387,36 +517,6 @@ class _Explorer:
         # than that step lies between. It is found only if another facet or the coverage pass leads
         # into it; such slivers are why a region count can differ from another solver's.
 
-    def _across_to_known(self, number: int, row: int, kind: int, index: int, guess: tuple[int, ...]) -> bool:
-        """Settle the crossing of facet ``row`` (of ``kind``, from constraint ``index``) of region
-        ``number`` at the facet's own point (found with the facets), without centring it, when the
-        region of the combinatorial neighbour is known and holds both that point (to ``_TOUCH_TOL``)
-        and the first step across it: as :meth:`_cross` settles it at the centre. Whether it did.
-
-        The neighbour is ``guess`` or, when constraint i enters and 𝒜 ∪ {i} is not known, the exchange
-        𝒜 ∪ {i} ∖ {j} that :func:`_leaving_row` predicts. About half the crossings of MPQP1 #37 (97 541
-        of 198 681) are exchanges into a full active set (|𝒜| = n_z, so 𝒜 ∪ {i} fails LICQ); of #62,
-        23 512 are exchanges into smaller ones, 12 895 of them where a_i is a combination of 𝒜's rows."""
-        region = self.regions[number]
-        known = self.region_of_active.get(guess)
-        active = region.law.active
-        if known is None and kind == 0 and active:
-            leaving = _leaving_row(self.dual_qp.gram, np.array(active, dtype=np.int64), index, region.law.L,
-                                   region.law.l, self._facet_points[number][row], EXCHANGE_COEFFICIENT)
-            if leaving >= 0:
-                known = self.region_of_active.get(tuple(sorted({*active, index} - {leaving})))
-        if known is None:
-            return False
-        point = self._facet_points[number][row]
-        s = point + _STEPS[0] * region.A[row]
-        if not (self._in_parameter_set(s) and self._contains(known, s)
-                and self._contains(known, point, tol=_TOUCH_TOL)):
-            return False
-        self._skip_way_back(known, number, row)
-        if self.regions[known].law.active != guess:
-            self._build_sliver(guess, point, independent=kind == 1)
-        return True
-
     def _build_sliver(self, guess: tuple[int, ...], point: np.ndarray, independent: bool) -> None:
         """Build the combinatorial neighbour ``guess`` of a facet when its law holds at the facet point,
         though the step across found another region touching that point: the guess may be a sliver
@@ -441,11 +541,7 @@ class _Explorer:
         ``number`` contains: crossing them would step into ``number`` and find nothing new. A facet of
         the neighbour that reaches beyond ``number`` (a partition need not be face-to-face) keeps its
         crossing."""
-        here, there = self.regions[number], self.regions[neighbour]
-        points = self._facet_points[neighbour]
-        back = _rows_back_across(there.A, there.b, points, here.A, here.b, row, _TOUCH_TOL)
-        if back.size:
-            self._crossed.update((neighbour, r) for r in back.tolist())
+        _mark_way_back(*self.rows.view(), *self.rows.facets(), neighbour, number, row, _TOUCH_TOL)
 
     def _seed(self, s: np.ndarray) -> bool:
         """Start (or restart) the exploration from a point; False when s is infeasible."""
@@ -471,11 +567,8 @@ class _Explorer:
     def _drain(self) -> None:
         while self.queue:
             number = self.queue.popleft()
-            facets = self.regions[number].b.size
-            for row in range(facets):
-                if (number, row) not in self._crossed:
-                    self._cross(number, row)
-            self._queued_facets -= facets
+            self._cross_facets(number)
+            self._queued_facets -= self.regions[number].b.size
             self._check_limits()
 
     def _cover(self) -> None:
