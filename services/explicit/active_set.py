@@ -31,7 +31,8 @@ class ActiveSetLaw:
 
     ``rows_A θ ≤ rows_b`` lists the primal rows (one per inactive constraint, ``row_kind`` = 0)
     then the dual rows (one per active constraint, ``row_kind`` = 1); ``row_index`` gives the
-    constraint each row belongs to.
+    constraint each row belongs to. The arrays are views of one buffer, which the compiled kernel
+    fills (each array it returned separately cost ~1 µs to hand back, more than half of a law).
     """
 
     active: tuple[int, ...]
@@ -41,8 +42,18 @@ class ActiveSetLaw:
     l: np.ndarray
     rows_A: np.ndarray
     rows_b: np.ndarray
-    row_kind: np.ndarray
-    row_index: np.ndarray
+
+    @property
+    def row_kind(self) -> np.ndarray:
+        """Per row of ``rows_A``: 0 primal, 1 dual."""
+        return np.repeat([0, 1], [self.rows_b.size - len(self.active), len(self.active)])
+
+    @property
+    def row_index(self) -> np.ndarray:
+        """Per row of ``rows_A``: the constraint it belongs to (the inactive ones ascending, then 𝒜)."""
+        inactive = np.ones(self.rows_b.size, dtype=bool)
+        inactive[list(self.active)] = False
+        return np.concatenate((np.flatnonzero(inactive), np.array(self.active, dtype=int)))
 
 
 class ActiveSetAlgebra:
@@ -56,6 +67,7 @@ class ActiveSetAlgebra:
         self._A = kernel_array(problem.A)
         self._B = kernel_array(problem.B)
         self._b = kernel_array(problem.b)
+        self._m, self._nt, self._nz = problem.m, problem.ntheta, problem.nz
 
     def independent(self, active: tuple[int, ...]) -> bool:
         """LICQ: the active rows of A are linearly independent."""
@@ -67,9 +79,18 @@ class ActiveSetAlgebra:
 
     def law(self, active: tuple[int, ...]) -> ActiveSetLaw:
         """Optimiser, multipliers and region inequalities of ``active`` (which must satisfy LICQ)."""
-        arrays = _law_arrays(np.array(active, dtype=np.int64), self._H, self._f, self._F, self._A, self._B,
+        na, m, nt, nz = len(active), self._m, self._nt, self._nz
+        packed = _law_arrays(np.array(active, dtype=np.int64), self._H, self._f, self._F, self._A, self._B,
                              self._b)
-        return ActiveSetLaw(tuple(active), *arrays)
+        # Views in the kernel's order: K, k, L, l, rows_A, rows_b (each C-contiguous).
+        e1 = nz * nt
+        e2 = e1 + nz
+        e3 = e2 + na * nt
+        e4 = e3 + na
+        e5 = e4 + m * nt
+        return ActiveSetLaw(tuple(active), packed[:e1].reshape(nz, nt), packed[e1:e2],
+                            packed[e2:e3].reshape(na, nt), packed[e3:e4], packed[e4:e5].reshape(m, nt),
+                            packed[e5:])
 
     def value_functions(self, K: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(Q_v, q_v, c_v) of J*(θ) = ½ θᵀ Q_v θ + q_vᵀ θ + c_v on the regions of the laws z = K_r θ + k_r,
@@ -109,10 +130,11 @@ class ActiveSetAlgebra:
 
 @numba.njit(cache=True)
 def _law_arrays(idx, H, f, F, A, B, b):
-    """(K, k, L, l, rows_A, rows_b, row_kind, row_index) of :class:`ActiveSetLaw` for the active rows
-    ``idx`` (ascending), by one solve of the KKT system of the module docstring with nθ + 1 right-hand
-    sides; compiled, since the exploration builds one law per region and per failed guess, and
-    numpy's calls on these small matrices cost several times their arithmetic."""
+    """(K, k, L, l, rows_A, rows_b) of :class:`ActiveSetLaw` for the active rows ``idx`` (ascending), each
+    flattened and concatenated in that order into one buffer, by one solve of the KKT system of the
+    module docstring with nθ + 1 right-hand sides; compiled, since the exploration builds one law per
+    region and per failed guess, and numpy's calls on these small matrices cost several times their
+    arithmetic."""
     na, nt, nz = idx.size, B.shape[1], H.shape[0]
     is_active = np.zeros(b.size, np.bool_)
     is_active[idx] = True
@@ -130,12 +152,18 @@ def _law_arrays(idx, H, f, F, A, B, b):
         rhs[nz + i, :nt] = B[idx[i]]
         rhs[nz + i, nt] = b[idx[i]]
     X = np.linalg.solve(kkt, rhs)
-    K = np.ascontiguousarray(X[:nz, :nt])
-    k = np.ascontiguousarray(X[:nz, nt])
-    L = np.ascontiguousarray(X[nz:, :nt])
-    l = np.ascontiguousarray(X[nz:, nt])
-    rows_A = np.empty((inactive.size + na, nt))
-    rows_b = np.empty(inactive.size + na)
+    m = b.size
+    packed = np.empty(size * (nt + 1) + m * (nt + 1))
+    K = packed[:nz * nt].reshape(nz, nt)
+    k = packed[nz * nt:nz * (nt + 1)]
+    L = packed[nz * (nt + 1):nz * (nt + 1) + na * nt].reshape(na, nt)
+    l = packed[nz * (nt + 1) + na * nt:size * (nt + 1)]
+    rows_A = packed[size * (nt + 1):size * (nt + 1) + m * nt].reshape(m, nt)
+    rows_b = packed[size * (nt + 1) + m * nt:]
+    K[:] = X[:nz, :nt]
+    k[:] = X[:nz, nt]
+    L[:] = X[nz:, :nt]
+    l[:] = X[nz:, nt]
     for r in range(inactive.size):
         row = inactive[r]
         for j in range(nt):
@@ -151,10 +179,7 @@ def _law_arrays(idx, H, f, F, A, B, b):
         for j in range(nt):
             rows_A[inactive.size + i, j] = -L[i, j]
         rows_b[inactive.size + i] = l[i]
-    row_kind = np.zeros(inactive.size + na, np.int64)
-    row_kind[inactive.size:] = 1
-    row_index = np.concatenate((inactive, idx))
-    return K, k, L, l, rows_A, rows_b, row_kind, row_index
+    return packed
 
 
 @numba.njit(cache=True)

@@ -83,15 +83,15 @@ class DualActiveSetQP:
         return self._G
 
     def __call__(self, theta: np.ndarray) -> DualResult:
-        status, z, active, k, certificate, strict = _dual_active_set(
+        status, strict, solution, active = _dual_active_set_packed(
             self._G, self._Hinv_A, self._A, self._A_abs, self._b, self._B, self._H, self._f, self._F,
             self._z0_f, self._z0_F, np.ascontiguousarray(theta, dtype=float), self._max_iter,
             DUAL_QP_FEASIBILITY, DUAL_QP_DEPENDENT, DUAL_QP_COMBINATION, DUAL_QP_MULTIPLIER, _CANDIDATE_SLACK,
             _SUPPORT_MULTIPLIER)
         if status == OPTIMAL:
-            return DualResult(OPTIMAL, z, tuple(sorted(active[:k].tolist())) if strict else None, None)
+            return DualResult(OPTIMAL, solution, tuple(active.tolist()) if strict else None, None)
         if status == INFEASIBLE:
-            return DualResult(INFEASIBLE, None, None, certificate)
+            return DualResult(INFEASIBLE, None, None, solution)
         return DualResult(UNSETTLED, None, None, None)
 
 
@@ -147,6 +147,17 @@ def _is_combination(A, p, W, k, r, tol):
         worst = max(worst, abs(acc))
         size = max(size, magnitude)
     return worst <= tol * size
+
+
+@numba.njit(cache=True)
+def _dual_active_set_packed(G, Hinv_A, A, A_abs, b, B, H, f, F, z0_f, z0_F, theta, max_iter, feas_tol,
+                            dep_tol, combination_tol, mult_tol, candidate_slack, support_multiplier):
+    """:func:`_dual_active_set` answering (status, strict, z when optimal else the certificate, W
+    ascending): each array a kernel returns costs ~1 µs to hand back, a tenth of a solve."""
+    status, z, W, k, certificate, strict = _dual_active_set(
+        G, Hinv_A, A, A_abs, b, B, H, f, F, z0_f, z0_F, theta, max_iter, feas_tol, dep_tol, combination_tol,
+        mult_tol, candidate_slack, support_multiplier)
+    return status, strict, z if status == OPTIMAL else certificate, np.sort(W[:k])
 
 
 @numba.njit(cache=True)

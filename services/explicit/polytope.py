@@ -41,6 +41,8 @@ _UNIQUE_DECIMALS = 12
 _DIGEST_WEIGHT = 0.6180339887498949
 #: Slack with which a row still counts as reachable in the box (:func:`region_facets`).
 _BOX_REACH_TOL = 1e-12
+#: Outcomes of :func:`_region_facets_packed`.
+_DECIDED, _INCONSISTENT, _UNDECIDED = 1, 0, -1
 
 
 def kernel_array(x: np.ndarray) -> np.ndarray:
@@ -210,10 +212,21 @@ def region_facets(
     from ``interior`` (any point near the region, or None) as its start.
     """
     start = np.full(A.shape[1], np.nan) if interior is None else np.asarray(interior, dtype=float)
-    ok, rows, A_u, b_u, candidates, centre, radius, facet, points, failed = _region_facets(
-        np.ascontiguousarray(A, dtype=float), np.asarray(b, dtype=float), P, p, start, inconsistent_tol)
-    if not ok:
+    A = np.ascontiguousarray(A, dtype=float)
+    b = np.asarray(b, dtype=float)
+    status, facet_rows, packed = _region_facets_packed(A, b, P, p, start, inconsistent_tol)
+    if status == _INCONSISTENT:
         return None
+    if status == _DECIDED:
+        k, n = facet_rows.size, A.shape[1]
+        e1 = k * n
+        e2 = e1 + k
+        e3 = e2 + k * n
+        e4 = e3 + n
+        return (facet_rows, packed[:e1].reshape(k, n), packed[e1:e2], packed[e2:e3].reshape(k, n),
+                packed[e3:e4], float(packed[e4]))
+    ok, rows, A_u, b_u, candidates, centre, radius, facet, points, failed = _region_facets(
+        A, b, P, p, start, inconsistent_tol)
     if radius == -np.inf:
         centre, radius = chebyshev(A_u, b_u, interior)
         if centre is None or radius < RADIUS_TOL:
@@ -734,6 +747,34 @@ def _region_facets(A, b, P, p, start, inconsistent_tol):
                 np.arange(candidates.size))
     facet, points, failed = _facets_of_centred(A_c, beta, centre)
     return ok, rows, A_u, b_u, candidates, centre, radius, facet, points, failed
+
+
+@numba.njit(cache=True)
+def _region_facets_packed(A, b, P, p, start, inconsistent_tol):
+    """:func:`_region_facets` with a final answer packed for :func:`region_facets`: (``_DECIDED``, the
+    facet rows of [A; P], [A_f | b_f | points | centre | radius] flattened), or ``_INCONSISTENT``, or
+    ``_UNDECIDED`` when an LP must settle the centre or some rows (then region_facets asks
+    _region_facets for its parts). Each array a kernel returns costs ~1 µs to hand back, more than
+    the packing."""
+    ok, rows, A_u, b_u, candidates, centre, radius, facet, points, failed = _region_facets(
+        A, b, P, p, start, inconsistent_tol)
+    none = np.empty(0, np.int64)
+    if not ok:
+        return _INCONSISTENT, none, np.empty(0)
+    if radius == -np.inf or failed.size:
+        return _UNDECIDED, none, np.empty(0)
+    chosen = candidates[facet]
+    k, n = chosen.size, A.shape[1]
+    packed = np.empty(2 * k * n + k + n + 1)
+    for r in range(k):
+        for c in range(n):
+            packed[r * n + c] = A_u[chosen[r], c]
+            packed[k * n + k + r * n + c] = points[r, c]
+        packed[k * n + r] = b_u[chosen[r]]
+    for c in range(n):
+        packed[2 * k * n + k + c] = centre[c]
+    packed[2 * k * n + k + n] = radius
+    return _DECIDED, rows[chosen], packed
 
 
 @numba.njit(cache=True)

@@ -88,8 +88,10 @@ class _RowStore:
         self._size = 0
         self._regions = 0
 
-    def append(self, A: np.ndarray, b: np.ndarray, points: np.ndarray) -> None:
-        end = self._size + b.size
+    def append(self, A: np.ndarray, b: np.ndarray, points: np.ndarray) -> int:
+        """Append a region's rows, facet points (its crossings unsettled); its first row's offset."""
+        offset = self._size
+        end = offset + b.size
         if end > self._b.size:
             capacity = max(2 * self._b.size, end)
             self._A = np.resize(self._A, (capacity, self._A.shape[1]))
@@ -105,24 +107,21 @@ class _RowStore:
         self._ends[self._regions] = end
         self._size = end
         self._regions += 1
+        return offset
 
     def view(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return self._A[:self._size], self._b[:self._size], self._ends[:self._regions]
 
-    def facets(self) -> tuple[np.ndarray, np.ndarray]:
-        """The facet points and the crossed flags, row by row as in :meth:`view` (the flags writable)."""
-        return self._points[:self._size], self._crossed[:self._size]
+    def buffers(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(A, b, ends, points, crossed) whole, for kernels that read only the rows of regions already
+        appended (slicing them to :meth:`view`'s sizes costs more than such a kernel's arithmetic)."""
+        return self._A, self._b, self._ends, self._points, self._crossed
 
-    def points(self, region: int) -> np.ndarray:
-        """The facet points of a region, one per row."""
-        return self._points[self._start(region):self._ends[region]]
-
-    def uncrossed(self, region: int) -> list[int]:
-        """The rows of a region whose crossing is not settled yet."""
-        return np.flatnonzero(~self._crossed[self._start(region):self._ends[region]]).tolist()
-
-    def _start(self, region: int) -> int:
-        return 0 if region == 0 else int(self._ends[region - 1])
+    def uncrossed(self, offset: int, size: int) -> list[int]:
+        """Of the region whose rows are ``offset`` to ``offset + size`` of the store, the rows whose
+        crossing is not settled yet."""
+        flags = self._crossed[offset:offset + size].tolist()
+        return [row for row, crossed in enumerate(flags) if not crossed]
 
     def first_containing(self, s: np.ndarray, tol: float) -> int | None:
         """The first region (in the order found) whose rows s violates by at most ``tol``, or None."""
@@ -253,6 +252,8 @@ class _Region:
     indices: list[int]
     center: np.ndarray
     radius: float
+    points: np.ndarray  # a point of each facet, in its relative interior
+    offset: int = 0  # of its first row in the explorer's row store
 
 
 class _Explorer:
@@ -325,10 +326,10 @@ class _Explorer:
                 return other
         kinds = np.concatenate([law.row_kind, self._parameter_kind])[rows].tolist()
         indices = np.concatenate([law.row_index, self._parameter_index])[rows].tolist()
-        region = _Region(law, A, b, kinds, indices, center, radius)
+        region = _Region(law, A, b, kinds, indices, center, radius, facet_points)
         self.regions.append(region)
         number = len(self.regions) - 1
-        self.rows.append(region.A, region.b, facet_points)
+        region.offset = self.rows.append(region.A, region.b, facet_points)
         self.region_of_active[active] = number
         self.regions_of_law.setdefault(key, []).append(number)
         self.queue.append(number)
@@ -414,7 +415,7 @@ class _Explorer:
         """
         region = self.regions[number]
         active = set(region.law.active)
-        rows, guesses = self.rows.uncrossed(number), []
+        rows, guesses = self.rows.uncrossed(region.offset, region.b.size), []
         for row in rows:
             kind, index = region.kinds[row], region.indices[row]
             if kind == 2:
@@ -436,7 +437,7 @@ class _Explorer:
                 if exchange is not None:  # else the way back is marked already
                     self._skip_way_back(neighbour, number, row)
                 if self.regions[neighbour].law.active != guess:
-                    self._build_sliver(guess, self.rows.points(number)[row],
+                    self._build_sliver(guess, region.points[row],
                                        independent=region.kinds[row] == 1)
             else:
                 self._cross_from_centre(number, row, guess)
@@ -462,7 +463,7 @@ class _Explorer:
         exchanges: list[tuple[int, ...] | None] = [None] * len(rows)
         entering = [q for q, (k, guess) in enumerate(zip(known, guesses, strict=True))
                     if k < 0 and guess is not None and region.kinds[rows[q]] == 0]
-        points = self.rows.points(number)
+        points = region.points
         if entering and active:
             leaving = _leaving_rows(self.dual_qp.gram, np.array(active, dtype=np.int64),
                                     np.array([rows[q] for q in entering], dtype=np.int64),
@@ -474,9 +475,8 @@ class _Explorer:
                     known[q] = self.region_of_active.get(exchanges[q], -1)
         if not any(k >= 0 for k in known):
             return known, known, exchanges
-        A, b, ends = self.rows.view()
         stands = np.array([k >= 0 and exchange is None for k, exchange in zip(known, exchanges, strict=True)])
-        settled = _settled_at_facets(A, b, ends, *self.rows.facets(), number, np.array(known, dtype=np.int64),
+        settled = _settled_at_facets(*self.rows.buffers(), number, np.array(known, dtype=np.int64),
                                      stands, np.array(rows, dtype=np.int64), self.P, self.p, _STEPS[0],
                                      _TOUCH_TOL, MEMBERSHIP_TOL)
         return [k if ok else -1 for k, ok in zip(known, settled.tolist(), strict=True)], known, exchanges
@@ -487,7 +487,7 @@ class _Explorer:
         region = self.regions[number]
         normal = region.A[row]
         kind = region.kinds[row]
-        point = polytope.facet_centre(region.A, region.b, row, self.rows.points(number)[row])
+        point = polytope.facet_centre(region.A, region.b, row, region.points[row])
         for step in _STEPS:
             s = point + step * normal
             if not self._in_parameter_set(s):
@@ -541,7 +541,7 @@ class _Explorer:
         ``number`` contains: crossing them would step into ``number`` and find nothing new. A facet of
         the neighbour that reaches beyond ``number`` (a partition need not be face-to-face) keeps its
         crossing."""
-        _mark_way_back(*self.rows.view(), *self.rows.facets(), neighbour, number, row, _TOUCH_TOL)
+        _mark_way_back(*self.rows.buffers(), neighbour, number, row, _TOUCH_TOL)
 
     def _seed(self, s: np.ndarray) -> bool:
         """Start (or restart) the exploration from a point; False when s is infeasible."""
