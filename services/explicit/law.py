@@ -9,6 +9,7 @@ import pathlib
 import time
 from collections.abc import Callable, Sequence
 
+import numba
 import numpy as np
 
 from ._settings import LAW_MERGE_TOL, MEMBERSHIP_TOL
@@ -36,32 +37,49 @@ def merge_laws(K: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray, np
     (MPQP1 #25, 5433 distinct laws: 2.0 s comparing each with every earlier one). Buckets, where a
     sorted list of projections had cost an O(laws) insertion per law (MPQP1 #28: 81 473 laws, ~3 s).
     """
-    stacked = np.concatenate([K.reshape(K.shape[0], -1), k.reshape(k.shape[0], -1)], axis=1)
+    stacked = np.concatenate([K.reshape(K.shape[0], -1), k.reshape(k.shape[0], -1)], axis=1).astype(float)
     scale = max(1.0, float(np.abs(stacked).max(initial=0.0)))
     tol = LAW_MERGE_TOL * scale
     weights = np.sqrt(np.arange(2, stacked.shape[1] + 2, dtype=float))
-    projection = (stacked @ (weights / weights.sum())).tolist()
-    law_of_region = np.empty(stacked.shape[0], dtype=int)
-    representatives: list[int] = []
-    projection_of_law: list[float] = []
-    laws_in_bucket: dict[int, list[int]] = {}
-    for i, key in enumerate(projection):
+    projection = stacked @ (weights / weights.sum())
+    law_of_region, representatives = _merge(stacked, projection, tol)
+    return K[representatives], k[representatives], law_of_region
+
+
+@numba.njit(cache=True)
+def _merge(stacked: np.ndarray, projection: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """Kernel of :func:`merge_laws` (compiled: a Python loop cost ~6 µs a law, MPQP1 #28 has 81 473):
+    the law of each row of ``stacked`` and the rows that represent the laws. A bucket's laws are a
+    chain through ``next_in_bucket``, from its newest."""
+    n = stacked.shape[0]
+    law_of_region = np.empty(n, np.int64)
+    representatives = np.empty(n, np.int64)
+    next_in_bucket = np.empty(n, np.int64)
+    newest = numba.typed.Dict.empty(numba.types.int64, numba.types.int64)
+    laws = 0
+    for i in range(n):
+        key = projection[i]
         best, best_distance = -1, np.inf
         for bucket in range(math.floor((key - tol) / tol), math.floor((key + tol) / tol) + 1):
-            for j in laws_in_bucket.get(bucket, ()):
-                if not key - tol <= projection_of_law[j] <= key + tol:
-                    continue
-                distance = float(np.abs(stacked[representatives[j]] - stacked[i]).max())
-                if distance < best_distance or (distance == best_distance and j < best):
-                    best, best_distance = j, distance
+            j = newest[bucket] if bucket in newest else -1
+            while j >= 0:
+                if key - tol <= projection[representatives[j]] <= key + tol:
+                    distance = 0.0
+                    for c in range(stacked.shape[1]):
+                        distance = max(distance, abs(stacked[representatives[j], c] - stacked[i, c]))
+                    if distance < best_distance or (distance == best_distance and j < best):
+                        best, best_distance = j, distance
+                j = next_in_bucket[j]
         if best >= 0 and best_distance <= tol:
             law_of_region[i] = best
             continue
-        law_of_region[i] = len(representatives)
-        laws_in_bucket.setdefault(math.floor(key / tol), []).append(len(representatives))
-        projection_of_law.append(key)
-        representatives.append(i)
-    return K[representatives], k[representatives], law_of_region
+        law_of_region[i] = laws
+        representatives[laws] = i
+        bucket = math.floor(key / tol)
+        next_in_bucket[laws] = newest[bucket] if bucket in newest else -1
+        newest[bucket] = laws
+        laws += 1
+    return law_of_region, representatives[:laws].copy()
 
 
 def count_hyperplanes(regions: Sequence[CriticalRegion]) -> int:
@@ -132,8 +150,8 @@ class ExplicitLaw:
         seconds: float,
     ) -> ExplicitLaw:
         """Merge the applied laws of ``regions``; the search tree follows on first use."""
-        K = np.stack([r.K[list(outputs)] for r in regions])
-        k = np.stack([r.k[list(outputs)] for r in regions])
+        K = np.stack([r.K for r in regions])[:, list(outputs)]
+        k = np.stack([r.k for r in regions])[:, list(outputs)]
         laws_K, laws_k, law_of_region = merge_laws(K, k)
         return cls(problem, regions, outputs, laws_K, laws_k, law_of_region, A_F, b_F, None, seconds)
 

@@ -751,10 +751,16 @@ def _to_theta_units(
     A_t, b_t = _rows_to_theta(A_s, b_s, c, d)
     L = np.concatenate([r.law.L for r in found]) / d
     l = np.concatenate([r.law.l for r in found]) - L @ c
-    multiplier_ends = np.cumsum([len(r.law.active) for r in found])
     centres = c + d * np.array([r.center for r in found])
-    pieces = zip(found, np.split(A_t, ends[:-1]), np.split(b_t, ends[:-1]), np.split(L, multiplier_ends[:-1]),
-                 np.split(l, multiplier_ends[:-1]), strict=True)
-    return [CriticalRegion(A_r, b_r, r.law.active, K[i], k[i], L_r, l_r, Q_v[i], q_v[i], float(c_v[i]),
-                           centres[i], r.radius)
-            for i, (r, A_r, b_r, L_r, l_r) in enumerate(pieces)]
+    # Slices by offset: np.split costs ~10 µs a piece (MPQP1 #62: 0.4 s of its 11 s).
+    starts = np.r_[0, ends[:-1]].tolist()
+    row_ends = ends.tolist()
+    regions = []
+    multipliers = 0
+    for i, r in enumerate(found):
+        active = r.law.active
+        at, multipliers = multipliers, multipliers + len(active)
+        row, end = starts[i], row_ends[i]
+        regions.append(CriticalRegion(A_t[row:end], b_t[row:end], active, K[i], k[i], L[at:multipliers],
+                                      l[at:multipliers], Q_v[i], q_v[i], float(c_v[i]), centres[i], r.radius))
+    return regions
