@@ -29,10 +29,10 @@ from .problem import MPQP
 class ActiveSetLaw:
     """Affine optimiser and multipliers of one active set, and the inequalities of its region.
 
-    ``rows_A θ ≤ rows_b`` lists the primal rows (one per inactive constraint, ``row_kind`` = 0)
-    then the dual rows (one per active constraint, ``row_kind`` = 1); ``row_index`` gives the
-    constraint each row belongs to. The arrays are views of one buffer, which the compiled kernel
-    fills (each array it returned separately cost ~1 µs to hand back, more than half of a law).
+    ``rows_A θ ≤ rows_b`` lists the primal rows (one per inactive constraint, ascending) then the
+    dual rows (one per active constraint, in the order of ``active``). The arrays are views of one
+    buffer, which the compiled kernel fills (each array it returned separately cost ~1 µs to hand
+    back, more than half of a law).
     """
 
     active: tuple[int, ...]
@@ -42,18 +42,6 @@ class ActiveSetLaw:
     l: np.ndarray
     rows_A: np.ndarray
     rows_b: np.ndarray
-
-    @property
-    def row_kind(self) -> np.ndarray:
-        """Per row of ``rows_A``: 0 primal, 1 dual."""
-        return np.repeat([0, 1], [self.rows_b.size - len(self.active), len(self.active)])
-
-    @property
-    def row_index(self) -> np.ndarray:
-        """Per row of ``rows_A``: the constraint it belongs to (the inactive ones ascending, then 𝒜)."""
-        inactive = np.ones(self.rows_b.size, dtype=bool)
-        inactive[list(self.active)] = False
-        return np.concatenate((np.flatnonzero(inactive), np.array(self.active, dtype=int)))
 
 
 class ActiveSetAlgebra:

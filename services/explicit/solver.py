@@ -39,6 +39,11 @@ ProgressCallback = Callable[[int, int], None]
 _STEPS = (FACET_STEP, FACET_STEP / 10, FACET_STEP / 100, FACET_STEP / 1000)
 #: A neighbour "touches" the facet when the facet point violates none of its rows by more than this.
 _TOUCH_TOL = 1e-8
+#: Steps across a facet from the facet's own point into a known neighbour (``_Explorer._across_to_known``):
+#: a neighbour thinner there than the first step is still entered by the next, as from the centre. Not
+#: the last, MEMBERSHIP_TOL long: a region across another facet that passes within it of the facet's
+#: point would hold that step too, and the facet's point, unlike its centre, can lie that near one.
+_KNOWN_STEPS = np.array(_STEPS[:-1])
 #: Random points per parameter dimension in the final coverage pass.
 _COVERAGE_SAMPLES_PER_DIM = 400
 #: Row × sample entries tested at once in the coverage pass: bounds its memory, and small enough that
@@ -192,14 +197,14 @@ def _leaving_rows(G, active, rows, entering, L, l, points, coefficient_tol):
 
 
 @numba.njit(cache=True)
-def _settled_at_facets(A, b, ends, points, crossed, number, known, stands, rows, P, p, step, touch_tol,
+def _settled_at_facets(A, b, ends, points, crossed, number, known, stands, rows, P, p, steps, touch_tol,
                        membership_tol):
     """For each facet ``rows[q]`` of region ``number`` of the store (A, b, ends, points, crossed) with a
     known neighbour ``known[q]`` (−1 for none): whether the neighbour holds the facet's point within
-    ``touch_tol`` and the first step across it, s = point + ``step`` a_row, which must lie in the
-    parameter set {P s ≤ p} (both within ``membership_tol``). Where it does and the answer
-    ``stands[q]`` (does not change as regions are added), the neighbour's facets back into region
-    ``number`` are marked crossed (:func:`_mark_way_back`)."""
+    ``touch_tol`` and a step across it, s = point + step a_row for the first of ``steps`` at which s
+    lies in the parameter set {P s ≤ p} and in the neighbour (both within ``membership_tol``). Where
+    it does and the answer ``stands[q]`` (does not change as regions are added), the neighbour's
+    facets back into region ``number`` are marked crossed (:func:`_mark_way_back`)."""
     settled = np.zeros(rows.size, np.bool_)
     here = 0 if number == 0 else ends[number - 1]
     s = np.empty(A.shape[1])
@@ -208,14 +213,18 @@ def _settled_at_facets(A, b, ends, points, crossed, number, known, stands, rows,
         if r < 0:
             continue
         row = here + rows[q]
-        for c in range(s.size):
-            s[c] = points[row, c] + step * A[row, c]
         start = 0 if r == 0 else ends[r - 1]
         A_r = A[start:ends[r]]
         b_r = b[start:ends[r]]
-        settled[q] = (polytope.max_violation(P, p, s) <= membership_tol
-                      and polytope.max_violation(A_r, b_r, s) <= membership_tol
-                      and polytope.max_violation(A_r, b_r, points[row]) <= touch_tol)
+        if polytope.max_violation(A_r, b_r, points[row]) > touch_tol:
+            continue
+        for step in steps:
+            for c in range(s.size):
+                s[c] = points[row, c] + step * A[row, c]
+            if (polytope.max_violation(P, p, s) <= membership_tol
+                    and polytope.max_violation(A_r, b_r, s) <= membership_tol):
+                settled[q] = True
+                break
         if settled[q] and stands[q]:
             _mark_way_back(A, b, ends, points, crossed, r, number, rows[q], touch_tol)
     return settled
@@ -239,6 +248,19 @@ def _mark_way_back(A, b, ends, points, crossed, neighbour, number, row, tol):
             same = round(A[r, c], _PLANE_DECIMALS) == -round(A_here[row, c], _PLANE_DECIMALS)
         if same and polytope.max_violation(A_here, b_here, points[r]) <= tol:
             crossed[r] = True
+
+
+def _row_origins(law: ActiveSetLaw, rows: list[int]) -> tuple[list[int], list[int]]:
+    """Kind and origin of each of ``rows`` of the stacked system [rows_A; P] θ ≤ [rows_b; p] of ``law``:
+    0 and the constraint for a primal row (one per inactive constraint, ascending), 1 and the
+    constraint for a dual row (one per active one), 2 and the parameter-set row for the rest."""
+    active, m = law.active, law.rows_b.size
+    primal = m - len(active)
+    excluded = set(active)
+    inactive = [i for i in range(m) if i not in excluded]
+    kinds = [0 if r < primal else 1 if r < m else 2 for r in rows]
+    indices = [inactive[r] if r < primal else active[r - primal] if r < m else r - m for r in rows]
+    return kinds, indices
 
 
 @dataclass
@@ -267,9 +289,6 @@ class _Explorer:
         self.feasibility = self.point_solver.feasible
         P, p = problem.parameter_constraints()
         self.P, self.p, _ = polytope.normalise(P, p)
-        # Row kind and origin of the parameter-set rows, which follow a law's rows in every region.
-        self._parameter_kind = np.full(self.p.size, 2)
-        self._parameter_index = np.arange(self.p.size)
         self.regions: list[_Region] = []
         self.seen: set[tuple[int, ...]] = set()
         self.queue: deque[int] = deque()  # regions whose facets are still to be crossed
@@ -324,8 +343,7 @@ class _Explorer:
             if self._contains(other, center, tol=-0.5 * radius):
                 self.region_of_active[active] = other
                 return other
-        kinds = np.concatenate([law.row_kind, self._parameter_kind])[rows].tolist()
-        indices = np.concatenate([law.row_index, self._parameter_index])[rows].tolist()
+        kinds, indices = _row_origins(law, rows.tolist())
         region = _Region(law, A, b, kinds, indices, center, radius, facet_points)
         self.regions.append(region)
         number = len(self.regions) - 1
@@ -448,10 +466,10 @@ class _Explorer:
         """For each facet ``rows[q]`` of region ``number`` with the combinatorial neighbour ``guesses[q]``
         (None: a facet of the parameter set), the known region that settles its crossing at the facet's
         own point (found with the facets), without centring it, or −1: a region that holds both that
-        point (to ``_TOUCH_TOL``) and the first step across it, as :meth:`_cross_from_centre` settles a
-        crossing at the centre. Also the region tested (−1: none) and the exchange it came from (None:
-        the guess): the answer changes with the regions added only when the guess, or that exchange,
-        finds another region.
+        point (to ``_TOUCH_TOL``) and a step across it (``_KNOWN_STEPS``), as :meth:`_cross_from_centre`
+        settles a crossing at the centre. Also the region tested (−1: none) and the exchange it came
+        from (None: the guess): the answer changes with the regions added only when the guess, or that
+        exchange, finds another region.
 
         The neighbour is the guess or, when constraint i enters and 𝒜 ∪ {i} is not known, the exchange
         𝒜 ∪ {i} ∖ {j} that :func:`_leaving_row` predicts. About half the crossings of MPQP1 #37 (97 541
@@ -477,7 +495,7 @@ class _Explorer:
             return known, known, exchanges
         stands = np.array([k >= 0 and exchange is None for k, exchange in zip(known, exchanges, strict=True)])
         settled = _settled_at_facets(*self.rows.buffers(), number, np.array(known, dtype=np.int64),
-                                     stands, np.array(rows, dtype=np.int64), self.P, self.p, _STEPS[0],
+                                     stands, np.array(rows, dtype=np.int64), self.P, self.p, _KNOWN_STEPS,
                                      _TOUCH_TOL, MEMBERSHIP_TOL)
         return [k if ok else -1 for k, ok in zip(known, settled.tolist(), strict=True)], known, exchanges
 
