@@ -301,6 +301,7 @@ class _Explorer:
         self.rng = np.random.default_rng(0)
         self._support_offsets: dict[tuple[bytes, float], float | None] = {}
         self._last_guess: tuple[tuple[int, ...] | None, ActiveSetLaw | None] = (None, None)
+        self._dependent: set[tuple[int, ...]] = set()  # guessed active sets that fail LICQ
 
     # -- limits and progress -------------------------------------------------------------------
     def _check_limits(self) -> None:
@@ -546,11 +547,15 @@ class _Explorer:
 
     def _guess_law(self, guess: tuple[int, ...], independent: bool) -> ActiveSetLaw | None:
         """The law of a guessed active set not yet built, or None when it was, or fails LICQ. The last
-        one is kept: one crossing asks for its guess at every step and again for the sliver test."""
-        if guess in self.seen:
+        one is kept: one crossing asks for its guess at every step and again for the sliver test. So
+        are the sets that fail LICQ: a failing test takes the SVD (~16 µs), and MPQP1 #62 asked 15 633
+        times about 7499 such sets, the sliver tests of exchanges across both sides of a facet."""
+        if guess in self.seen or guess in self._dependent:
             return None
         if self._last_guess[0] != guess:
             law = self.algebra.law(guess) if independent or self.algebra.independent(guess) else None
+            if law is None:
+                self._dependent.add(guess)
             self._last_guess = (guess, law)
         return self._last_guess[1]
 
