@@ -58,28 +58,43 @@ def linprog_with_duals(
     return np.array(solution.col_value), -np.array(solution.row_dual)
 
 
-def _solve(
-    cost: np.ndarray,
-    A_ub: np.ndarray,
-    b_ub: np.ndarray,
-    lower: np.ndarray,
-    upper: np.ndarray,
-    A_eq: np.ndarray | None,
-    b_eq: np.ndarray | None,
-) -> highspy.HighsSolution | None:
+class FixedPolytopeLP:
+    """min costᵀx over one fixed polyhedron {A_ub x ≤ b_ub} (free x), for many costs.
+
+    The model is passed to HiGHS once and only the cost changes between solves, so each solve starts
+    from the previous optimal basis, still primal feasible: a few pivots, where building and solving
+    the LP afresh took ~0.8 ms (MPQP1 #7: 1831 supports of its feasible set).
+    """
+
+    def __init__(self, A_ub: np.ndarray, b_ub: np.ndarray) -> None:
+        self._n = A_ub.shape[1]
+        self._columns = np.arange(self._n, dtype=np.int32)
+        self._solver = highs_core._Highs()
+        self._solver.setOptionValue("output_flag", False)
+        self._solver.setOptionValue("presolve", "off")
+        self._solver.passModel(_model(np.zeros(self._n), A_ub, np.full(A_ub.shape[0], -_INF),
+                                      np.asarray(b_ub, dtype=float), np.full(self._n, -_INF),
+                                      np.full(self._n, _INF)))
+
+    def __call__(self, cost: np.ndarray) -> np.ndarray | None:
+        """The minimiser, or None unless HiGHS reports an optimum."""
+        self._solver.changeColsCost(self._n, self._columns, np.asarray(cost, dtype=float))
+        self._solver.run()
+        if self._solver.getModelStatus() != highspy.HighsModelStatus.kOptimal:
+            return None
+        return np.array(self._solver.getSolution().col_value)
+
+
+def _model(cost: np.ndarray, rows: np.ndarray, row_lower: np.ndarray, row_upper: np.ndarray,
+           col_lower: np.ndarray, col_upper: np.ndarray) -> highspy.HighsLp:
+    """The HiGHS model min costᵀx s.t. row_lower ≤ rows x ≤ row_upper, col_lower ≤ x ≤ col_upper."""
     n = cost.size
-    rows = A_ub if A_eq is None else np.vstack([A_ub, A_eq])
-    row_lower = np.full(A_ub.shape[0], -_INF)
-    row_upper = np.asarray(b_ub, dtype=float)
-    if A_eq is not None:
-        row_lower = np.concatenate([row_lower, b_eq])
-        row_upper = np.concatenate([row_upper, b_eq])
     lp = highspy.HighsLp()
     lp.num_col_ = n
     lp.num_row_ = rows.shape[0]
     lp.col_cost_ = np.asarray(cost, dtype=float)
-    lp.col_lower_ = np.where(np.isfinite(lower), lower, -_INF)
-    lp.col_upper_ = np.where(np.isfinite(upper), upper, _INF)
+    lp.col_lower_ = col_lower
+    lp.col_upper_ = col_upper
     lp.row_lower_ = row_lower
     lp.row_upper_ = row_upper
     matrix = lp.a_matrix_
@@ -89,6 +104,26 @@ def _solve(
     matrix.start_ = np.arange(0, rows.size + 1, n, dtype=np.int32)
     matrix.index_ = np.tile(np.arange(n, dtype=np.int32), rows.shape[0])
     matrix.value_ = np.ascontiguousarray(rows, dtype=float).ravel()
+    return lp
+
+
+def _solve(
+    cost: np.ndarray,
+    A_ub: np.ndarray,
+    b_ub: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    A_eq: np.ndarray | None,
+    b_eq: np.ndarray | None,
+) -> highspy.HighsSolution | None:
+    rows = A_ub if A_eq is None else np.vstack([A_ub, A_eq])
+    row_lower = np.full(A_ub.shape[0], -_INF)
+    row_upper = np.asarray(b_ub, dtype=float)
+    if A_eq is not None:
+        row_lower = np.concatenate([row_lower, b_eq])
+        row_upper = np.concatenate([row_upper, b_eq])
+    lp = _model(cost, rows, row_lower, row_upper, np.where(np.isfinite(lower), lower, -_INF),
+                np.where(np.isfinite(upper), upper, _INF))
     solver = _solver()
     solver.clearModel()
     solver.passModel(lp)

@@ -13,6 +13,7 @@ the exploration again from any feasible point not yet covered, so the partition 
 
 from __future__ import annotations
 
+import bisect
 import time
 from collections import deque
 from collections.abc import Callable, Sequence
@@ -22,7 +23,7 @@ import numba
 import numpy as np
 
 from . import polytope
-from ._lp import linprog
+from ._lp import FixedPolytopeLP, linprog
 from ._settings import EXCHANGE_COEFFICIENT, FACET_STEP, MEMBERSHIP_TOL, RADIUS_TOL, SolverSettings
 from .active_set import ActiveSetAlgebra, ActiveSetLaw
 from .dual_qp import INFEASIBLE, OPTIMAL, DualActiveSetQP, DualResult
@@ -51,6 +52,9 @@ _COVERAGE_SAMPLES_PER_DIM = 400
 _COVER_BLOCK_ENTRIES = 500_000
 #: How far (scaled units) a recorded boundary facet of 𝓕 may lie inside 𝓕's support and still be one.
 _SUPPORT_SLACK = 1e3 * MEMBERSHIP_TOL
+#: Decimals of a unit normal a in the key of its support value h(a) = max aᵀs over 𝓕 (a normal off by
+#: 1e-9 moves h by at most 1e-9 ‖s‖₁ ≤ 1e-9 nθ in the box, far below RADIUS_TOL).
+_NORMAL_DECIMALS = 9
 #: What ``_region_at`` answers for a point where the QP has no feasible z.
 _INFEASIBLE = -1
 #: Perturbed tries from a point whose identified active set gives a lower-dimensional region.
@@ -299,7 +303,8 @@ class _Explorer:
         self.region_of_active: dict[tuple[int, ...], int] = {}
         self.regions_of_law: dict[bytes, list[int]] = {}
         self.rng = np.random.default_rng(0)
-        self._support_offsets: dict[tuple[bytes, float], float | None] = {}
+        self._supports: dict[bytes, float | None] = {}  # h(a) by _normal_key(a); None: no LP optimum
+        self._support_lp: FixedPolytopeLP | None = None  # over (z, s), made at the first support
         self._last_guess: tuple[tuple[int, ...] | None, ActiveSetLaw | None] = (None, None)
         self._dependent: set[tuple[int, ...]] = set()  # guessed active sets that fail LICQ
 
@@ -433,15 +438,18 @@ class _Explorer:
         order, are those of crossing each facet in turn.
         """
         region = self.regions[number]
-        active = set(region.law.active)
+        active = region.law.active  # ascending, as every active set here
         rows, guesses = self.rows.uncrossed(region.offset, region.b.size), []
         for row in rows:
             kind, index = region.kinds[row], region.indices[row]
             if kind == 2:
-                guess = None
-            else:
-                guess = tuple(sorted(active | {index})) if kind == 0 else tuple(sorted(active - {index}))
-            guesses.append(guess)
+                guesses.append(None)
+            elif kind == 0:  # an inactive constraint becomes active
+                at = bisect.bisect_left(active, index)
+                guesses.append(active[:at] + (index,) + active[at:])
+            else:  # an active one leaves
+                at = active.index(index)
+                guesses.append(active[:at] + active[at + 1:])
         known_before = len(self.region_of_active)
         answers = zip(rows, guesses, *self._across_to_known(number, rows, guesses), strict=True)
         for row, guess, neighbour, tested, exchange in answers:
@@ -506,6 +514,9 @@ class _Explorer:
         region = self.regions[number]
         normal = region.A[row]
         kind = region.kinds[row]
+        if self._on_boundary(normal, float(region.b[row])):
+            self.boundary.append((normal, float(region.b[row])))
+            return
         point = polytope.facet_centre(region.A, region.b, row, region.points[row])
         for step in _STEPS:
             s = point + step * normal
@@ -524,6 +535,7 @@ class _Explorer:
                 if step != _STEPS[-1] and self._feasible(point + _STEPS[-1] * normal):
                     continue
                 self.boundary.append((normal, float(region.b[row])))
+                self._support_value(normal)  # so that the facets on this hyperplane need no crossing
                 return
             if neighbour is None:
                 return
@@ -698,20 +710,38 @@ class _Explorer:
         rows = polytope.unique_rows(A, b)
         return A[rows], b[rows]
 
+    def _on_boundary(self, normal: np.ndarray, offset: float) -> bool:
+        """Whether the facet {normalᵀs = offset} of a region lies on the boundary of 𝓕, as far as the
+        support values computed so far tell (the normals of facets already found to bound 𝓕): 𝓕 is
+        convex, so a facet on the boundary lies on a hyperplane that supports 𝓕, offset = h(normal).
+        A feasible strip beyond it thinner than ``RADIUS_TOL`` could hold no full-dimensional region.
+        MPQP1 #7's 𝓕 has 1739 facets, met by 31 845 of its 45 631 crossings from a facet's centre."""
+        h = self._supports.get(_normal_key(normal))
+        return h is not None and abs(offset - h) <= RADIUS_TOL
+
+    def _support_value(self, a: np.ndarray) -> float | None:
+        """h(a) = max aᵀs  s.t.  A z − B s ≤ b,  P s ≤ p  (the support of 𝓕 along a), by LP; None when
+        the LP finds no optimum."""
+        key = _normal_key(a)
+        if key not in self._supports:
+            if self._support_lp is None:
+                p = self.problem
+                parameter_rows = np.hstack([np.zeros((self.P.shape[0], p.nz)), self.P])
+                self._support_lp = FixedPolytopeLP(np.vstack([np.hstack([p.A, -p.B]), parameter_rows]),
+                                                   np.concatenate([p.b, self.p]))
+            x = self._support_lp(np.r_[np.zeros(self.problem.nz), -a])
+            self._supports[key] = None if x is None else float(a @ x[self.problem.nz:])
+        return self._supports[key]
+
     def _support(self, a: np.ndarray, c: float) -> float | None:
         """max(c, h) for the support h of 𝓕 along a, or None when aᵀs ≤ c does not support 𝓕."""
-        key = (a.tobytes(), c)
-        if key not in self._support_offsets:
-            p = self.problem
-            n = p.nz
-            cost = np.r_[np.zeros(n), -a]
-            A_ub = np.vstack([np.hstack([p.A, -p.B]), np.hstack([np.zeros((self.P.shape[0], n)), self.P])])
-            x = linprog(cost, A_ub, np.concatenate([p.b, self.p]), np.full(cost.size, -np.inf),
-                        np.full(cost.size, np.inf))
-            h = None if x is None else float(a @ x[n:])
-            self._support_offsets[key] = None if h is None or h > c + _SUPPORT_SLACK else max(c, h)
-        return self._support_offsets[key]
+        h = self._support_value(a)
+        return None if h is None or h > c + _SUPPORT_SLACK else max(c, h)
 
+
+def _normal_key(a: np.ndarray) -> bytes:
+    """A hash key of a unit normal, to ``_NORMAL_DECIMALS`` decimals (+ 0.0 folds −0.0 into 0.0)."""
+    return (np.round(a, _NORMAL_DECIMALS) + 0.0).tobytes()
 
 def solve(
     problem: MPQP,
