@@ -439,12 +439,14 @@ class _Explorer:
         """
         region = self.regions[number]
         active = region.law.active  # ascending, as every active set here
-        rows, guesses = self.rows.uncrossed(region.offset, region.b.size), []
-        for row in rows:
+        rows: list[int] = []
+        guesses: list[tuple[int, ...]] = []
+        for row in self.rows.uncrossed(region.offset, region.b.size):
             kind, index = region.kinds[row], region.indices[row]
-            if kind == 2:
-                guesses.append(None)
-            elif kind == 0:  # an inactive constraint becomes active
+            if kind == 2:  # a row of the parameter set, which bounds 𝓕 already
+                continue
+            rows.append(row)
+            if kind == 0:  # an inactive constraint becomes active
                 at = bisect.bisect_left(active, index)
                 guesses.append(active[:at] + (index,) + active[at:])
             else:  # an active one leaves
@@ -453,9 +455,6 @@ class _Explorer:
         known_before = len(self.region_of_active)
         answers = zip(rows, guesses, *self._across_to_known(number, rows, guesses), strict=True)
         for row, guess, neighbour, tested, exchange in answers:
-            if guess is None:
-                self.boundary.append((region.A[row], float(region.b[row])))
-                continue
             if (tested < 0 or exchange is not None) and len(self.region_of_active) != known_before and (
                     guess in self.region_of_active
                     or (exchange is not None and self.region_of_active.get(exchange, -1) != tested)):
@@ -470,10 +469,10 @@ class _Explorer:
                 self._cross_from_centre(number, row, guess)
 
     def _across_to_known(
-        self, number: int, rows: list[int], guesses: list[tuple[int, ...] | None]
+        self, number: int, rows: list[int], guesses: list[tuple[int, ...]]
     ) -> tuple[list[int], list[int], list[tuple[int, ...] | None]]:
         """For each facet ``rows[q]`` of region ``number`` with the combinatorial neighbour ``guesses[q]``
-        (None: a facet of the parameter set), the known region that settles its crossing at the facet's
+        (not a facet of the parameter set), the known region that settles its crossing at the facet's
         own point (found with the facets), without centring it, or −1: a region that holds both that
         point (to ``_TOUCH_TOL``) and a step across it (``_KNOWN_STEPS``), as :meth:`_cross_from_centre`
         settles a crossing at the centre. Also the region tested (−1: none) and the exchange it came
@@ -486,10 +485,9 @@ class _Explorer:
         23 512 are exchanges into smaller ones, 12 895 of them where a_i is a combination of 𝒜's rows."""
         region = self.regions[number]
         active = region.law.active
-        known = [-1 if guess is None else self.region_of_active.get(guess, -1) for guess in guesses]
+        known = [self.region_of_active.get(guess, -1) for guess in guesses]
         exchanges: list[tuple[int, ...] | None] = [None] * len(rows)
-        entering = [q for q, (k, guess) in enumerate(zip(known, guesses, strict=True))
-                    if k < 0 and guess is not None and region.kinds[rows[q]] == 0]
+        entering = [q for q, k in enumerate(known) if k < 0 and region.kinds[rows[q]] == 0]
         points = region.points
         if entering and active:
             leaving = _leaving_rows(self.dual_qp.gram, np.array(active, dtype=np.int64),
@@ -740,8 +738,17 @@ class _Explorer:
 
 
 def _normal_key(a: np.ndarray) -> bytes:
-    """A hash key of a unit normal, to ``_NORMAL_DECIMALS`` decimals (+ 0.0 folds −0.0 into 0.0)."""
-    return (np.round(a, _NORMAL_DECIMALS) + 0.0).tobytes()
+    """A hash key of a unit normal, to ``_NORMAL_DECIMALS`` decimals."""
+    return _rounded_normal(a).tobytes()
+
+
+@numba.njit(cache=True)
+def _rounded_normal(a: np.ndarray) -> np.ndarray:
+    """a rounded to ``_NORMAL_DECIMALS`` decimals (compiled: numpy's round cost ~5 µs a call)."""
+    rounded = np.empty(a.size)
+    for i in range(a.size):
+        rounded[i] = round(a[i], _NORMAL_DECIMALS) + 0.0  # + 0.0 folds −0.0 into 0.0
+    return rounded
 
 def solve(
     problem: MPQP,
