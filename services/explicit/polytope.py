@@ -84,9 +84,11 @@ def _capped(n: int) -> np.ndarray:
     return np.r_[np.full(n, np.inf), _RADIUS_CAP]
 
 
-def chebyshev(A: np.ndarray, b: np.ndarray,
-              start: np.ndarray | None = None) -> tuple[np.ndarray | None, float]:
-    """Centre and radius of the largest ball in {θ : A θ ≤ b} (rows of unit norm).
+def chebyshev(A: np.ndarray, b: np.ndarray, start: np.ndarray | None = None,
+              enough: float = np.inf) -> tuple[np.ndarray | None, float]:
+    """Centre and radius of the largest ball in {θ : A θ ≤ b} (rows of unit norm), or of any ball of
+    radius at least ``enough`` that the ascent reaches (a region's full dimension needs no more: of
+    MPQP1 #61's 1014 balls the ascent left to HiGHS, 876 had reached ``RADIUS_TOL``).
 
     The LP  max r  s.t.  A θ + r 1 ≤ b  is solved by the compiled ascent from θ = ``start`` (default 0;
     any θ is feasible with r its least slack) when its multipliers certify the optimum, where HiGHS
@@ -98,7 +100,7 @@ def chebyshev(A: np.ndarray, b: np.ndarray,
     b = kernel_array(b)
     n = A.shape[1]
     decided, centre, radius = _chebyshev_from(A, b, np.zeros(n) if start is None else kernel_array(start))
-    if decided:
+    if decided or radius >= enough:
         return centre, float(radius)
     cost = np.zeros(n + 1)
     cost[-1] = -1.0
@@ -209,7 +211,8 @@ def region_facets(
     ``interior`` lies farther than ``RADIUS_TOL`` from every row, the centre is a point near the
     analytic centre (damped Newton steps from it: the ascents need a point well inside, not the exact
     centre) and the radius its distance to the nearest row; otherwise the Chebyshev LP decides both,
-    from ``interior`` (any point near the region, or None) as its start.
+    from ``interior`` (any point near the region, or None) as its start, stopped at any ball of
+    radius ``RADIUS_TOL`` it reaches (:func:`chebyshev`).
     """
     start = np.full(A.shape[1], np.nan) if interior is None else np.asarray(interior, dtype=float)
     A = np.ascontiguousarray(A, dtype=float)
@@ -228,7 +231,7 @@ def region_facets(
     ok, rows, A_u, b_u, candidates, centre, radius, facet, points, failed = _region_facets(
         A, b, P, p, start, inconsistent_tol)
     if radius == -np.inf:
-        centre, radius = chebyshev(A_u, b_u, interior)
+        centre, radius = chebyshev(A_u, b_u, interior, enough=RADIUS_TOL)
         if centre is None or radius < RADIUS_TOL:
             return None
         facet, points = facets_by_ascent(A_u[candidates], b_u[candidates], centre)

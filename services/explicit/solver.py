@@ -496,7 +496,10 @@ class _Explorer:
                                     region.law.L, region.law.l, points, EXCHANGE_COEFFICIENT)
             for q, j in zip(entering, leaving.tolist(), strict=True):
                 if j >= 0:
-                    exchanges[q] = tuple(sorted({*active, region.indices[rows[q]]} - {j}))
+                    at = active.index(j)
+                    rest = active[:at] + active[at + 1:]
+                    at = bisect.bisect_left(rest, region.indices[rows[q]])
+                    exchanges[q] = rest[:at] + (region.indices[rows[q]],) + rest[at:]
                     known[q] = self.region_of_active.get(exchanges[q], -1)
         if not any(k >= 0 for k in known):
             return known, known, exchanges
