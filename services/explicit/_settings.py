@@ -12,6 +12,11 @@ from dataclasses import dataclass
 RADIUS_TOL = 1e-7
 #: Slack below which a constraint counts as active at a point.
 ACTIVE_TOL = 1e-9
+#: Slack, relative to a row's scale 1 + |b + Bθ| + |A||z|, within which a row is a candidate active row
+#: at an optimiser z (``ActiveSetAlgebra.identify``, and the dual QP, so that both read the same set).
+ACTIVE_CANDIDATE_SLACK = 1e3 * ACTIVE_TOL
+#: Multiplier, relative to the largest gradient entry, below which a candidate row is not active.
+ACTIVE_SUPPORT_MULTIPLIER = 1e-12
 #: Multiplier above which an active constraint counts as strongly active.
 MULTIPLIER_TOL = 1e-9
 #: Tolerance when deciding that an inequality is redundant (implied by the others).

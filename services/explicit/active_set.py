@@ -20,7 +20,7 @@ import numba
 import numpy as np
 import scipy.optimize
 
-from ._settings import ACTIVE_TOL, LICQ_SCREEN, LICQ_TOL
+from ._settings import ACTIVE_CANDIDATE_SLACK, ACTIVE_SUPPORT_MULTIPLIER, LICQ_SCREEN, LICQ_TOL
 from .polytope import kernel_array
 from .problem import MPQP
 
@@ -94,19 +94,18 @@ class ActiveSetAlgebra:
     def identify(self, z: np.ndarray, theta: np.ndarray) -> tuple[int, ...]:
         """A linearly independent optimal active set at θ from an (accurate) optimiser z.
 
-        Candidates are the rows with slack below a scaled ``ACTIVE_TOL``; non-negative multipliers
+        Candidates are the rows with slack below a scaled ``ACTIVE_CANDIDATE_SLACK``; non-negative multipliers
         satisfying stationarity are found by NNLS, whose support is a linearly independent set
         (Carathéodory), which is exactly what a critical region needs when LICQ fails at θ.
         """
         p = self.problem
-        slack = p.b + p.B @ theta - p.A @ z
-        scale = 1.0 + np.abs(p.b + p.B @ theta) + np.abs(p.A) @ np.abs(z)
-        candidates = np.flatnonzero(slack <= 1e3 * ACTIVE_TOL * scale)
+        candidates, gradient = _candidates_and_gradient(self._A, self._b, self._B, self._H, self._f, self._F,
+                                                        kernel_array(z), kernel_array(theta),
+                                                        ACTIVE_CANDIDATE_SLACK)
         if candidates.size == 0:
             return ()
-        gradient = p.H @ z + p.f + p.F @ theta
         multipliers, _ = scipy.optimize.nnls(p.A[candidates].T, -gradient)
-        support = candidates[multipliers > 1e-12 * max(1.0, np.abs(gradient).max())]
+        support = candidates[multipliers > ACTIVE_SUPPORT_MULTIPLIER * max(1.0, np.abs(gradient).max())]
         active = tuple(int(i) for i in np.sort(support))
         while not self.independent(active):
             # NNLS may keep a dependent column with a tiny weight; dropping the weakest restores LICQ.
@@ -114,6 +113,35 @@ class ActiveSetAlgebra:
             active = tuple(a for j, a in enumerate(active) if j != int(np.argmin(weights)))
         return active
 
+
+
+@numba.njit(cache=True)
+def _candidates_and_gradient(A, b, B, H, f, F, z, theta, slack_tol):
+    """The rows whose slack b + Bθ − A z is at most ``slack_tol`` (1 + |b + Bθ| + |A||z|), ascending, and
+    the gradient H z + f + F θ, at (z, θ): compiled, since numpy's calls cost ~40 µs of a 66 µs
+    identification (MPQP1 #61)."""
+    m, nz = A.shape
+    candidates = np.empty(m, np.int64)
+    count = 0
+    for i in range(m):
+        h = b[i]
+        for j in range(theta.size):
+            h += B[i, j] * theta[j]
+        value = 0.0
+        size = 0.0
+        for c in range(nz):
+            value += A[i, c] * z[c]
+            size += abs(A[i, c]) * abs(z[c])
+        if h - value <= slack_tol * (1.0 + abs(h) + size):
+            candidates[count] = i
+            count += 1
+    gradient = f.copy()
+    for r in range(nz):
+        for c in range(nz):
+            gradient[r] += H[r, c] * z[c]
+        for j in range(theta.size):
+            gradient[r] += F[r, j] * theta[j]
+    return candidates[:count].copy(), gradient
 
 
 @numba.njit(cache=True)

@@ -27,7 +27,8 @@ import numpy as np
 import scipy.linalg
 
 from ._settings import (
-    ACTIVE_TOL,
+    ACTIVE_CANDIDATE_SLACK,
+    ACTIVE_SUPPORT_MULTIPLIER,
     DUAL_QP_COMBINATION,
     DUAL_QP_DEPENDENT,
     DUAL_QP_FEASIBILITY,
@@ -39,11 +40,6 @@ from .problem import MPQP
 
 #: Statuses of :func:`_dual_active_set`.
 OPTIMAL, INFEASIBLE, UNSETTLED = 1, 0, -1
-#: Slack, relative to the row's scale, within which a row counts as a candidate active row: the
-#: threshold of :meth:`ActiveSetAlgebra.identify`, so that the active set read here is the one it reads.
-_CANDIDATE_SLACK = 1e3 * ACTIVE_TOL
-#: Multiplier, relative to the largest gradient entry, below which identify's NNLS support drops a row.
-_SUPPORT_MULTIPLIER = 1e-12
 
 
 @dataclass(frozen=True)
@@ -86,8 +82,8 @@ class DualActiveSetQP:
         status, strict, solution, active = _dual_active_set_packed(
             self._G, self._Hinv_A, self._A, self._A_abs, self._b, self._B, self._H, self._f, self._F,
             self._z0_f, self._z0_F, np.ascontiguousarray(theta, dtype=float), self._max_iter,
-            DUAL_QP_FEASIBILITY, DUAL_QP_DEPENDENT, DUAL_QP_COMBINATION, DUAL_QP_MULTIPLIER, _CANDIDATE_SLACK,
-            _SUPPORT_MULTIPLIER)
+            DUAL_QP_FEASIBILITY, DUAL_QP_DEPENDENT, DUAL_QP_COMBINATION, DUAL_QP_MULTIPLIER,
+            ACTIVE_CANDIDATE_SLACK, ACTIVE_SUPPORT_MULTIPLIER)
         if status == OPTIMAL:
             return DualResult(OPTIMAL, solution, tuple(active.tolist()) if strict else None, None)
         if status == INFEASIBLE:
