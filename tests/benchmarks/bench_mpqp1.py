@@ -51,6 +51,10 @@ QUICK_LIMIT = 30.0
 QUICK_POINTS = 30
 #: Hard limit on building the search tree of one law (s), on top of the solve's limit.
 TREE_LIMIT = 30.0
+#: Our worker's warm-up problem: one whose exploration reaches every compiled kernel (nθ = 7, 679
+#: regions, ~0.3 s). From the smallest problem (#39, nθ = 1) the next solve still compiled ~7 s of
+#: kernels in a fresh clone, all of it counted in MPQP1 #1's time (7.6 s against 1.0 s).
+OURS_WARMUP_PROBLEM = 21
 COLUMNS = ("problem", "nz", "m", "ntheta", "regions", "laws", "seconds", "depth", "tree_seconds",
            "tree_wrong", "max_err", "piqp_off", "own_err", "mismatch",
            "pp_regions", "pp_seconds", "pp_max_err", "pp_piqp_off", "pp_own_err", "pp_mismatch",
@@ -58,11 +62,13 @@ COLUMNS = ("problem", "nz", "m", "ntheta", "regions", "laws", "seconds", "depth"
 
 
 def _warmup(name: str, problem: dict, limit: float) -> tuple[str, dict, float]:
-    """An untimed solve of a tiny problem: imports, numba JIT, solver start-up."""
+    """An untimed solve of a small problem: imports, numba JIT, solver start-up. Ours runs without the
+    benchmark's limit, which the compilation of a fresh clone (~40 s) would cut short."""
+    timeout = max(120.0, 2 * limit)
     kwargs = {"problem": problem, "points": np.zeros((0, problem["theta_min"].size))}
     if name == "ours":
-        kwargs["time_limit"] = limit
-    return name, kwargs, max(120.0, 2 * limit)
+        kwargs["time_limit"] = 0.9 * timeout
+    return name, kwargs, timeout
 
 
 def run(problems: list, limit: float, n_points: int, which: tuple[str, ...], seed: int = 0,
@@ -73,7 +79,8 @@ def run(problems: list, limit: float, n_points: int, which: tuple[str, ...], see
     rng = np.random.default_rng(seed)
     rows = []
     smallest = problem_to_dict(min(problems, key=lambda p: p.problem.nz * p.problem.m).problem)
-    workers = {name: TimedWorker(_warmup(name, smallest, limit)) for name in which}
+    warmups = {"ppopt": smallest, "ours": problem_to_dict(load_mpqp1()[OURS_WARMUP_PROBLEM - 1].problem)}
+    workers = {name: TimedWorker(_warmup(name, warmups[name], limit)) for name in which}
     try:
         for item in problems:
             p = item.problem
