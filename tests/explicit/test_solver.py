@@ -293,6 +293,53 @@ def test_feasible_set_keeps_a_boundary_facet_at_the_support_of_the_feasible_set(
     assert rows[(0.0, 1.0)] == rows[(1.0, 0.0)] == rows[(0.0, -1.0)] == 1.0
 
 
+def test_a_facet_on_a_found_side_of_the_feasible_set_needs_no_crossing() -> None:
+    """Once the support h(a) = max aᵀs over 𝓕 of a side's normal is known, a facet with that normal is
+    a side of 𝓕 exactly when its offset is h(a) (to RADIUS_TOL): 𝓕 is convex. 𝓕 as above, in s = θ / 3:
+    −s₁ ≤ 0 is a side, −s₁ ≤ −0.5 (a facet inside 𝓕) is not, and a normal never met decides nothing."""
+    from services.explicit._settings import RADIUS_TOL, SolverSettings
+    from services.explicit.solver import _Explorer
+
+    problem = MPQP([[2.0]], [0.0], [[0.0, 0.0]], [[1.0], [-1.0], [1.0]], [-1.0, 1.0, 1.0],
+                   [[1.0, 0.0], [0.0, 0.0], [0.0, -1.0]], [-3.0, -3.0], [3.0, 3.0])
+    scaled, _, _ = problem.scaled()
+    explorer = _Explorer(scaled, SolverSettings(), None)
+    side = np.array([-1.0, 0.0])
+    assert not explorer._on_boundary(side, 0.0)
+    assert abs(explorer._support_value(side)) < 1e-9
+    assert abs(explorer._support_value(np.array([0.0, 1.0])) - 2.0 / 3.0) < 1e-9
+    assert explorer._on_boundary(side, 0.0)
+    assert explorer._on_boundary(side, 0.5 * RADIUS_TOL)
+    assert not explorer._on_boundary(side, -0.5)
+    assert not explorer._on_boundary(np.array([0.6, 0.8]), 0.0)
+
+
+@given(st.integers(2, 6), st.integers(1, 12), st.integers(0, 2**32 - 1))
+@settings(max_examples=60, deadline=None, derandomize=True)
+def test_one_lp_model_for_many_costs_matches_a_fresh_interior_point_solve(n: int, costs: int,
+                                                                           seed: int) -> None:
+    """FixedPolytopeLP (one HiGHS model, only the cost changing, simplex warm starts) against scipy's
+    interior-point HiGHS solving each LP afresh: the same optimal value, or both unbounded."""
+    from scipy.optimize import linprog as scipy_linprog
+
+    from services.explicit._lp import FixedPolytopeLP
+
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(3 * n, n))
+    b = rng.uniform(0.1, 1.0, 3 * n)  # y = 0 strictly inside
+    lp = FixedPolytopeLP(A, b)
+    for _ in range(costs):
+        cost = rng.normal(size=n)
+        ours = lp(cost)
+        fresh = scipy_linprog(cost, A_ub=A, b_ub=b, bounds=[(None, None)] * n, method="highs-ipm")
+        if fresh.status == 3:
+            assert ours is None
+            continue
+        assert fresh.status == 0 and ours is not None
+        assert np.all(A @ ours <= b + 1e-7)
+        assert abs(cost @ ours - fresh.fun) <= 1e-7 * max(1.0, abs(fresh.fun))
+
+
 @given(st.integers(1, 8), st.integers(0, 8), st.floats(-14, 0), st.integers(0, 2**32 - 1))
 @settings(max_examples=300, deadline=None)
 def test_the_licq_screen_agrees_with_the_singular_values(n: int, k: int, log_gap: float, seed: int) -> None:
