@@ -753,6 +753,7 @@ def _rounded_normal(a: np.ndarray) -> np.ndarray:
         rounded[i] = round(a[i], _NORMAL_DECIMALS) + 0.0  # + 0.0 folds −0.0 into 0.0
     return rounded
 
+
 def solve(
     problem: MPQP,
     outputs: Sequence[int] | None = None,
@@ -815,7 +816,7 @@ def _to_theta_units(
     L = np.concatenate([r.law.L for r in found]) / d
     l = np.concatenate([r.law.l for r in found]) - L @ c
     centres = c + d * np.array([r.center for r in found])
-    # Slices by offset: np.split costs ~10 µs a piece (MPQP1 #62: 0.4 s of its 11 s).
+    # Each region's rows and multipliers are slices of the stacked arrays.
     starts = np.r_[0, ends[:-1]].tolist()
     row_ends = ends.tolist()
     regions = []
