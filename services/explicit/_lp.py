@@ -17,14 +17,20 @@ _INF = highspy.kHighsInf
 _local = threading.local()
 
 
+def _quiet_solver() -> highs_core._Highs:
+    """A HiGHS instance for the small dense LPs here."""
+    # The bare binding: highspy.Highs adds a banner on stdout and callback plumbing per solve.
+    solver = highs_core._Highs()
+    solver.setOptionValue("output_flag", False)
+    # Presolve costs more than it saves on LPs of a few dozen dense rows (measured: half the time).
+    solver.setOptionValue("presolve", "off")
+    return solver
+
+
 def _solver() -> highs_core._Highs:
     solver = getattr(_local, "solver", None)
     if solver is None:
-        # The bare binding: highspy.Highs adds a banner on stdout and callback plumbing per solve.
-        solver = highs_core._Highs()
-        solver.setOptionValue("output_flag", False)
-        # Presolve costs more than it saves on LPs of a few dozen dense rows (measured: half the time).
-        solver.setOptionValue("presolve", "off")
+        solver = _quiet_solver()
         _local.solver = solver
     return solver
 
@@ -69,9 +75,7 @@ class FixedPolytopeLP:
     def __init__(self, A_ub: np.ndarray, b_ub: np.ndarray) -> None:
         self._n = A_ub.shape[1]
         self._columns = np.arange(self._n, dtype=np.int32)
-        self._solver = highs_core._Highs()
-        self._solver.setOptionValue("output_flag", False)
-        self._solver.setOptionValue("presolve", "off")
+        self._solver = _quiet_solver()
         self._solver.passModel(_model(np.zeros(self._n), A_ub, np.full(A_ub.shape[0], -_INF),
                                       np.asarray(b_ub, dtype=float), np.full(self._n, -_INF),
                                       np.full(self._n, _INF)))

@@ -279,7 +279,7 @@ class _Region:
     center: np.ndarray
     radius: float
     points: np.ndarray  # a point of each facet, in its relative interior
-    offset: int = 0  # of its first row in the explorer's row store
+    offset: int  # of its first row in the explorer's row store
 
 
 class _Explorer:
@@ -350,10 +350,9 @@ class _Explorer:
                 self.region_of_active[active] = other
                 return other
         kinds, indices = _row_origins(law, rows.tolist())
-        region = _Region(law, A, b, kinds, indices, center, radius, facet_points)
-        self.regions.append(region)
+        offset = self.rows.append(A, b, facet_points)
+        self.regions.append(_Region(law, A, b, kinds, indices, center, radius, facet_points, offset))
         number = len(self.regions) - 1
-        region.offset = self.rows.append(region.A, region.b, facet_points)
         self.region_of_active[active] = number
         self.regions_of_law.setdefault(key, []).append(number)
         self.queue.append(number)
