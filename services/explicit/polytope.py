@@ -326,10 +326,11 @@ def _drop_row(W, k, q, Q, R):
 
 
 @numba.njit(cache=True)
-def _ascend(A, beta, alive, j, cap, cut_tol, max_iter, y, W, k, Q, R, in_w, Ay, d, Ad, h, lam):
+def _ascend(A, AT, beta, alive, j, cap, cut_tol, max_iter, y, W, k, Q, R, in_w, Ay, d, Ad, h, lam):
     """Increase a_jᵀy over {A y ≤ β} (the ``alive`` rows) with row j relaxed to β_j + cap, from a feasible y
     with tight rows W[:k], where Q[:k], R[:k, :k] orthonormalise W[:k] and Ay holds A y (as an ascent
-    leaves them); when W holds row j, which this LP relaxes, they are recomputed without it.
+    leaves them); when W holds row j, which this LP relaxes, they are recomputed without it. AT is Aᵀ,
+    C-ordered.
 
     The working set W holds linearly independent tight rows; the direction is a_j projected on their
     null space, and at a stationary point the row with the most negative multiplier is dropped (the
@@ -401,13 +402,19 @@ def _ascend(A, beta, alive, j, cap, cut_tol, max_iter, y, W, k, Q, R, in_w, Ay, 
         d_norm = np.sqrt(d_norm2)
         step = np.inf
         blocking = -1
+        # A d column by column from Aᵀ: the loop over rows vectorises, where a dot product per row
+        # waited on each of its n additions in turn (the same sums in the same order; MPQP1 #32's
+        # facet LPs went 209 → 187 µs a region).
+        for i in range(m):
+            Ad[i] = 0.0
+        for c in range(n):
+            dc = d[c]
+            for i in range(m):
+                Ad[i] += AT[c, i] * dc
         for i in range(m):
             if in_w[i] or not alive[i]:
                 continue
-            acc = 0.0
-            for c in range(n):
-                acc += A[i, c] * d[c]
-            Ad[i] = acc
+            acc = Ad[i]
             if acc <= FACET_BLOCKING * d_norm:
                 continue
             bound = beta[i] + cap if i == j else beta[i]
@@ -443,6 +450,7 @@ def _irredundant(A, beta, cut_tol, cap, max_iter):
     # The ray y = t a_j first meets row i at t = β_i / a_iᵀa_j; a unique first meeting is a facet point.
     # The products a_iᵀa_j come from one BLAS call: as loops they were a quarter of this function's time.
     gram = A @ A.T
+    AT = np.ascontiguousarray(A.T)
     for j in range(m):
         first = np.inf
         hit = -1
@@ -503,8 +511,8 @@ def _irredundant(A, beta, cut_tol, cap, max_iter):
         Q[:] = starts_Q[start]
         R[:] = starts_R[start]
         Ay[:] = starts_Ay[start]
-        s, k = _ascend(A, beta, alive, j, cap, cut_tol, max_iter, y, W, starts_k[start], Q, R, in_w, Ay, d,
-                       Ad, h, lam)
+        s, k = _ascend(A, AT, beta, alive, j, cap, cut_tol, max_iter, y, W, starts_k[start], Q, R, in_w, Ay,
+                       d, Ad, h, lam)
         status[j] = s
         alive[j] = s != 0
         if s == 1:
@@ -555,7 +563,7 @@ def _chebyshev_from(A, b, start):
     size = n + 1
     W = np.empty(size, np.int64)
     lam = np.zeros(size)
-    s, k = _ascend(M, beta, np.ones(m + 1, np.bool_), m, _RADIUS_CAP, np.inf,
+    s, k = _ascend(M, np.ascontiguousarray(M.T), beta, np.ones(m + 1, np.bool_), m, _RADIUS_CAP, np.inf,
                    FACET_ASCENT_ITERATIONS_PER_ROW * (m + 1) + FACET_ASCENT_ITERATIONS, y, W, 0,
                    np.zeros((size, size)), np.zeros((size, size)), np.zeros(m + 1, np.bool_), Ay,
                    np.zeros(size), np.zeros(m + 1), np.zeros(size), lam)

@@ -132,32 +132,37 @@ class _RowStore:
         flags = self._crossed[offset:offset + size].tolist()
         return [row for row, crossed in enumerate(flags) if not crossed]
 
-    def first_containing(self, s: np.ndarray, tol: float) -> int | None:
-        """The first region (in the order found) whose rows s violates by at most ``tol``, or None."""
+    def first_containing(self, s: np.ndarray, tol: float, loose: float | None = None) -> int | None:
+        """The first region (in the order found) whose rows s violates by at most ``tol``; else, given
+        ``loose`` (≥ tol), the first that s violates by at most that; else None. One pass for both."""
         A, b, ends = self.view()
-        found = _first_containing(A, b, ends, s, tol)
+        found = _first_containing(A, b, ends, s, tol, tol if loose is None else loose)
         return None if found < 0 else int(found)
 
 
 @numba.njit(cache=True)
-def _first_containing(A: np.ndarray, b: np.ndarray, ends: np.ndarray, s: np.ndarray, tol: float) -> int:
-    """Kernel of :meth:`_RowStore.first_containing` (−1 for none). A region is left at its first violated
-    row, for most regions one of its first, where a product with every row of every region had taken
-    10 % of MPQP1 #24's exploration at 10⁵ regions."""
+def _first_containing(A: np.ndarray, b: np.ndarray, ends: np.ndarray, s: np.ndarray, tol: float,
+                      loose: float) -> int:
+    """Kernel of :meth:`_RowStore.first_containing` (−1 for none). A region is left at its first row
+    violated by more than ``loose``, for most regions one of its first, where a product with every row
+    of every region had taken 10 % of MPQP1 #24's exploration at 10⁵ regions."""
     start = 0
+    first_loose = -1
     for r in range(ends.size):
-        inside = True
+        worst = -np.inf
         for i in range(start, ends[r]):
             acc = -b[i]
             for c in range(s.size):
                 acc += A[i, c] * s[c]
-            if acc > tol:
-                inside = False
+            worst = max(worst, acc)
+            if acc > loose:
                 break
-        if inside:
+        if worst <= tol:
             return r
+        if worst <= loose and first_loose < 0:
+            first_loose = r
         start = ends[r]
-    return -1
+    return first_loose
 
 
 @numba.njit(cache=True)
@@ -320,8 +325,8 @@ class _Explorer:
             self.progress(len(self.regions), self._queued_facets)
 
     # -- point location among the regions found so far ----------------------------------------
-    def _locate(self, s: np.ndarray, tol: float = MEMBERSHIP_TOL) -> int | None:
-        return self.rows.first_containing(s, tol)
+    def _locate(self, s: np.ndarray, tol: float = MEMBERSHIP_TOL, loose: float | None = None) -> int | None:
+        return self.rows.first_containing(s, tol, loose)
 
     def _in_parameter_set(self, s: np.ndarray) -> bool:
         return polytope.max_violation(self.P, self.p, s) <= MEMBERSHIP_TOL
@@ -362,12 +367,12 @@ class _Explorer:
         return number
 
     def _region_at(self, s: np.ndarray, guess: tuple[int, ...] | None,
-                   independent: bool = False) -> int | None:
+                   independent: bool = False, near: int | None = None) -> int | None:
         """The region containing s, built if new; ``_INFEASIBLE`` when the point solve (its
         infeasibility confirmed by an LP) finds no z at s; None when no region could be identified.
 
         ``guess`` is a likely active set at s; ``independent`` when the guess is known to satisfy LICQ
-        (a subset of a region's active set).
+        (a subset of a region's active set); ``near`` a region s lies just outside (the one crossed).
         """
         if guess is not None:
             known = self.region_of_active.get(guess)
@@ -394,11 +399,26 @@ class _Explorer:
                 built = self._build(active, interior=point)
             if built is not None and self._contains(built, s, tol=1e3 * RADIUS_TOL):
                 return built
-            known = self._locate(s) if attempt == 0 else None
-            known = known if known is not None else self._locate(s, tol=1e3 * RADIUS_TOL)
+            if attempt == 0:
+                known = self._adjacent_containing(s, active, near)
+                known = known if known is not None else self._locate(s, loose=1e3 * RADIUS_TOL)
+            else:
+                known = self._locate(s, tol=1e3 * RADIUS_TOL)
             if known is not None:
                 return known
         return None
+
+    def _adjacent_containing(self, s: np.ndarray, active: tuple[int, ...], near: int | None) -> int | None:
+        """Of the regions that most often hold s when the active set found at s gives a lower-dimensional
+        region (``near``, and those of ``active`` less one constraint), the first found that contains s;
+        None when none does. On MPQP1 #32 they held s for 148 of 187 such points, each a scan of every
+        region otherwise (14 % of the time at 1.7·10⁵ regions)."""
+        candidates = [] if near is None else [near]
+        for at in range(len(active)):
+            known = self.region_of_active.get(active[:at] + active[at + 1:])
+            if known is not None:
+                candidates.append(known)
+        return min((c for c in candidates if self._contains(c, s)), default=None)
 
     def _settled(self, s: np.ndarray) -> DualResult | None:
         """The dual active-set method's answer at s (~10 µs compiled) when it settles the QP: optimal,
@@ -525,7 +545,7 @@ class _Explorer:
                     continue
                 self.boundary.append((normal, float(region.b[row])))
                 return
-            neighbour = self._region_at(s, guess, independent=kind == 1)
+            neighbour = self._region_at(s, guess, independent=kind == 1, near=number)
             # piqp may "solve" a QP that is infeasible by less than its tolerance, leaving no region
             # to identify: then the LP decides (an infeasible verdict was already LP-confirmed).
             if neighbour == _INFEASIBLE or (neighbour is None and not self._feasible(s)):
