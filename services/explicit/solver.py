@@ -103,12 +103,12 @@ class _RowStore:
         end = offset + b.size
         if end > self._b.size:
             capacity = max(2 * self._b.size, end)
-            self._A = np.resize(self._A, (capacity, self._A.shape[1]))
-            self._b = np.resize(self._b, capacity)
-            self._points = np.resize(self._points, (capacity, self._points.shape[1]))
-            self._crossed = np.resize(self._crossed, capacity)
+            self._A = _grown(self._A, offset, capacity)
+            self._b = _grown(self._b, offset, capacity)
+            self._points = _grown(self._points, offset, capacity)
+            self._crossed = _grown(self._crossed, offset, capacity)
         if self._regions == self._ends.size:
-            self._ends = np.resize(self._ends, 2 * self._ends.size)
+            self._ends = _grown(self._ends, self._regions, 2 * self._ends.size)
         self._A[self._size:end] = A
         self._b[self._size:end] = b
         self._points[self._size:end] = points
@@ -138,6 +138,14 @@ class _RowStore:
         A, b, ends = self.view()
         found = _first_containing(A, b, ends, s, tol, tol if loose is None else loose)
         return None if found < 0 else int(found)
+
+
+def _grown(a: np.ndarray, used: int, capacity: int) -> np.ndarray:
+    """A buffer of ``capacity`` rows holding the first ``used`` rows of ``a`` (np.resize would also fill
+    the rest with copies of ``a``)."""
+    grown = np.empty((capacity,) + a.shape[1:], dtype=a.dtype)
+    grown[:used] = a[:used]
+    return grown
 
 
 @numba.njit(cache=True)

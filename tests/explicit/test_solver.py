@@ -458,3 +458,37 @@ def test_the_predicted_exchange_is_the_one_optimal_active_set_across_the_facet(n
         if np.all(rows @ z <= bounds + 1e-9) and np.all(duals >= -1e-9):
             optimal.append(k)
     assert optimal == ([leaving] if leaving >= 0 else []), (optimal, leaving)
+
+
+@given(st.integers(1, 40), st.integers(1, 6), st.integers(0, 2**32 - 1), st.booleans())
+@settings(max_examples=100, deadline=None)
+def test_the_region_scan_finds_the_first_tight_container_else_the_first_loose_one(
+        regions: int, ntheta: int, seed: int, loose_given: bool) -> None:
+    """The row store's scan against testing each region's rows in full with numpy: the first region
+    that s violates by at most ``tol``, else (given ``loose``) the first by at most ``loose``, else
+    None. Offsets are set so that s violates each region's rows by 0, a fraction of tol, between tol
+    and loose, or more."""
+    from services.explicit.solver import _RowStore
+
+    rng = np.random.default_rng(seed)
+    tol, loose = 1e-8, 1e-4
+    s = rng.uniform(-1, 1, ntheta)
+    store = _RowStore(ntheta)
+    worst = []
+    for _ in range(regions):
+        rows = int(rng.integers(1, 12))
+        A = rng.normal(size=(rows, ntheta))
+        # Each row's violation at s: most well inside, one or two picked from the classes (two, so that
+        # a row between tol and loose may come before one beyond loose).
+        violation = -rng.uniform(0.1, 1.0, rows)
+        picked = rng.integers(rows, size=int(rng.integers(1, 3)))
+        violation[picked] = rng.choice([0.0, 0.5 * tol, 10 * tol, 0.5 * loose, 2 * loose, 1.0], picked.size)
+        b = A @ s - violation
+        store.append(A, b, np.zeros((rows, ntheta)))
+        worst.append(float(np.max(A @ s - b)))
+    tight = [r for r, w in enumerate(worst) if w <= tol]
+    near = [r for r, w in enumerate(worst) if w <= loose]
+    expected = tight[0] if tight else (near[0] if near and loose_given else None)
+    assert store.first_containing(s, tol, loose if loose_given else None) == expected
+    # With no region within the tight tolerance, the loose answer alone.
+    assert store.first_containing(s, -2.0, loose) == (near[0] if near else None)
