@@ -45,9 +45,6 @@ _TOUCH_TOL = 1e-8
 #: the last, MEMBERSHIP_TOL long: a region across another facet that passes within it of the facet's
 #: point would hold that step too, and the facet's point, unlike its centre, can lie that near one.
 _KNOWN_STEPS = np.array(_STEPS[:-1])
-#: Rows of each region that the scan of every region (``_RowStore.first_containing``) reads first, from
-#: one array in region order: 4 reject 81 % of MPQP1 #32's regions, 6 no more in less time.
-_LEAD_ROWS = 4
 #: Random points per parameter dimension in the final coverage pass.
 _COVERAGE_SAMPLES_PER_DIM = 400
 #: Row × sample entries tested at once in the coverage pass: bounds its memory, and small enough that
@@ -89,9 +86,7 @@ class _RowStore:
     """The rows of every region found so far, region after region, in buffers that grow geometrically
     (amortised O(1) append); region r's rows end (exclusive) at ``ends[r]``. With each row, a point
     of its facet and whether the facet's crossing is settled already (it leads back into a known
-    region), which the compiled kernels read and set for a region's facets at once. Per region also
-    its first ``_LEAD_ROWS`` rows as [a_i | b_i], side by side (the first repeated for fewer), which
-    the scan of every region reads first."""
+    region), which the compiled kernels read and set for a region's facets at once."""
 
     def __init__(self, ntheta: int) -> None:
         self._A = np.empty((256, ntheta))
@@ -99,7 +94,6 @@ class _RowStore:
         self._points = np.empty((256, ntheta))
         self._crossed = np.empty(256, dtype=np.bool_)
         self._ends = np.empty(64, dtype=np.int64)
-        self._lead = np.empty((64, _LEAD_ROWS, ntheta + 1))
         self._size = 0
         self._regions = 0
 
@@ -109,16 +103,12 @@ class _RowStore:
         end = offset + b.size
         if end > self._b.size:
             capacity = max(2 * self._b.size, end)
-            self._A = _grown(self._A, offset, capacity)
-            self._b = _grown(self._b, offset, capacity)
-            self._points = _grown(self._points, offset, capacity)
-            self._crossed = _grown(self._crossed, offset, capacity)
+            self._A = np.resize(self._A, (capacity, self._A.shape[1]))
+            self._b = np.resize(self._b, capacity)
+            self._points = np.resize(self._points, (capacity, self._points.shape[1]))
+            self._crossed = np.resize(self._crossed, capacity)
         if self._regions == self._ends.size:
-            self._ends = _grown(self._ends, self._regions, 2 * self._ends.size)
-            self._lead = _grown(self._lead, self._regions, self._ends.size)
-        lead = np.minimum(np.arange(_LEAD_ROWS), b.size - 1)
-        self._lead[self._regions, :, :-1] = A[lead]
-        self._lead[self._regions, :, -1] = b[lead]
+            self._ends = np.resize(self._ends, 2 * self._ends.size)
         self._A[self._size:end] = A
         self._b[self._size:end] = b
         self._points[self._size:end] = points
@@ -146,41 +136,19 @@ class _RowStore:
         """The first region (in the order found) whose rows s violates by at most ``tol``; else, given
         ``loose`` (≥ tol), the first that s violates by at most that; else None. One pass for both."""
         A, b, ends = self.view()
-        found = _first_containing(self._lead[:self._regions], A, b, ends, s, tol,
-                                  tol if loose is None else loose)
+        found = _first_containing(A, b, ends, s, tol, tol if loose is None else loose)
         return None if found < 0 else int(found)
 
 
-def _grown(a: np.ndarray, used: int, capacity: int) -> np.ndarray:
-    """A buffer of ``capacity`` rows holding the first ``used`` rows of ``a`` (np.resize would also fill
-    the rest with copies of ``a``)."""
-    grown = np.empty((capacity,) + a.shape[1:], dtype=a.dtype)
-    grown[:used] = a[:used]
-    return grown
-
-
 @numba.njit(cache=True)
-def _first_containing(lead: np.ndarray, A: np.ndarray, b: np.ndarray, ends: np.ndarray, s: np.ndarray,
-                      tol: float, loose: float) -> int:
+def _first_containing(A: np.ndarray, b: np.ndarray, ends: np.ndarray, s: np.ndarray, tol: float,
+                      loose: float) -> int:
     """Kernel of :meth:`_RowStore.first_containing` (−1 for none). A region is left at its first row
     violated by more than ``loose``, for most regions one of its first, where a product with every row
-    of every region had taken 10 % of MPQP1 #24's exploration at 10⁵ regions. Its lead rows are tested
-    first: read in order, they reject 81 % of the regions (MPQP1 #32 at 1.3·10⁵ regions) in 8.1 ms a
-    scan, where reading the same rows from each region's place took 13.0 ms. The same sums decide."""
-    n = s.size
+    of every region had taken 10 % of MPQP1 #24's exploration at 10⁵ regions."""
+    start = 0
     first_loose = -1
     for r in range(ends.size):
-        rejected = False
-        for q in range(lead.shape[1]):
-            acc = -lead[r, q, n]
-            for c in range(n):
-                acc += lead[r, q, c] * s[c]
-            if acc > loose:
-                rejected = True
-                break
-        if rejected:
-            continue
-        start = 0 if r == 0 else ends[r - 1]
         worst = -np.inf
         for i in range(start, ends[r]):
             acc = -b[i]
@@ -193,6 +161,7 @@ def _first_containing(lead: np.ndarray, A: np.ndarray, b: np.ndarray, ends: np.n
             return r
         if worst <= loose and first_loose < 0:
             first_loose = r
+        start = ends[r]
     return first_loose
 
 
