@@ -55,6 +55,9 @@ _SUPPORT_SLACK = 1e3 * MEMBERSHIP_TOL
 #: Decimals of a unit normal a in the key of its support value h(a) = max aᵀs over 𝓕 (a normal off by
 #: 1e-9 moves h by at most 1e-9 ‖s‖₁ ≤ 1e-9 nθ in the box, far below RADIUS_TOL).
 _NORMAL_DECIMALS = 9
+#: How far (scaled units) a region found from a point may miss it and still be taken for the region
+#: there, when none holds it to ``MEMBERSHIP_TOL`` (``_Explorer._region_at``).
+_NEAR_MISS_TOL = 1e3 * RADIUS_TOL
 #: What ``_region_at`` answers for a point where the QP has no feasible z.
 _INFEASIBLE = -1
 #: Perturbed tries from a point whose identified active set gives a lower-dimensional region.
@@ -259,6 +262,17 @@ def _mark_way_back(A, b, ends, points, crossed, neighbour, number, row, tol):
             crossed[r] = True
 
 
+def _with(active: tuple[int, ...], i: int) -> tuple[int, ...]:
+    """The ascending active set with constraint i added."""
+    at = bisect.bisect_left(active, i)
+    return active[:at] + (i,) + active[at:]
+
+
+def _without(active: tuple[int, ...], at: int) -> tuple[int, ...]:
+    """The active set less its entry at position ``at``."""
+    return active[:at] + active[at + 1:]
+
+
 def _row_origins(law: ActiveSetLaw, rows: list[int]) -> tuple[list[int], list[int]]:
     """Kind and origin of each of ``rows`` of the stacked system [rows_A; P] θ ≤ [rows_b; p] of ``law``:
     0 and the constraint for a primal row (one per inactive constraint, ascending), 1 and the
@@ -397,13 +411,13 @@ class _Explorer:
             built = self.region_of_active.get(active)
             if built is None:
                 built = self._build(active, interior=point)
-            if built is not None and self._contains(built, s, tol=1e3 * RADIUS_TOL):
+            if built is not None and self._contains(built, s, tol=_NEAR_MISS_TOL):
                 return built
             if attempt == 0:
                 known = self._adjacent_containing(s, active, near)
-                known = known if known is not None else self._locate(s, loose=1e3 * RADIUS_TOL)
+                known = known if known is not None else self._locate(s, loose=_NEAR_MISS_TOL)
             else:
-                known = self._locate(s, tol=1e3 * RADIUS_TOL)
+                known = self._locate(s, tol=_NEAR_MISS_TOL)
             if known is not None:
                 return known
         return None
@@ -415,7 +429,7 @@ class _Explorer:
         region otherwise (14 % of the time at 1.7·10⁵ regions)."""
         candidates = [] if near is None else [near]
         for at in range(len(active)):
-            known = self.region_of_active.get(active[:at] + active[at + 1:])
+            known = self.region_of_active.get(_without(active, at))
             if known is not None:
                 candidates.append(known)
         return min((c for c in candidates if self._contains(c, s)), default=None)
@@ -466,11 +480,9 @@ class _Explorer:
                 continue
             rows.append(row)
             if kind == 0:  # an inactive constraint becomes active
-                at = bisect.bisect_left(active, index)
-                guesses.append(active[:at] + (index,) + active[at:])
+                guesses.append(_with(active, index))
             else:  # an active one leaves
-                at = active.index(index)
-                guesses.append(active[:at] + active[at + 1:])
+                guesses.append(_without(active, active.index(index)))
         known_before = len(self.region_of_active)
         answers = zip(rows, guesses, *self._across_to_known(number, rows, guesses), strict=True)
         for row, guess, neighbour, tested, exchange in answers:
@@ -515,10 +527,7 @@ class _Explorer:
                                     region.law.L, region.law.l, points, EXCHANGE_COEFFICIENT)
             for q, j in zip(entering, leaving.tolist(), strict=True):
                 if j >= 0:
-                    at = active.index(j)
-                    rest = active[:at] + active[at + 1:]
-                    at = bisect.bisect_left(rest, region.indices[rows[q]])
-                    exchanges[q] = rest[:at] + (region.indices[rows[q]],) + rest[at:]
+                    exchanges[q] = _with(_without(active, active.index(j)), region.indices[rows[q]])
                     known[q] = self.region_of_active.get(exchanges[q], -1)
         if not any(k >= 0 for k in known):
             return known, known, exchanges

@@ -55,6 +55,9 @@ TREE_LIMIT = 30.0
 #: regions, ~0.3 s). From the smallest problem (#39, nθ = 1) the next solve still compiled ~7 s of
 #: kernels in a fresh clone, all of it counted in MPQP1 #1's time (7.6 s against 1.0 s).
 OURS_WARMUP_PROBLEM = 21
+#: Share of the warm-up worker's timeout given to our solve's own time limit, so that the solver's
+#: TimeLimitExceeded, not the worker's kill, ends a warm-up that runs long.
+OURS_WARMUP_LIMIT_SHARE = 0.9
 COLUMNS = ("problem", "nz", "m", "ntheta", "regions", "laws", "seconds", "depth", "tree_seconds",
            "tree_wrong", "max_err", "piqp_off", "own_err", "mismatch",
            "pp_regions", "pp_seconds", "pp_max_err", "pp_piqp_off", "pp_own_err", "pp_mismatch",
@@ -67,7 +70,7 @@ def _warmup(name: str, problem: dict, limit: float) -> tuple[str, dict, float]:
     timeout = max(120.0, 2 * limit)
     kwargs = {"problem": problem, "points": np.zeros((0, problem["theta_min"].size))}
     if name == "ours":
-        kwargs["time_limit"] = 0.9 * timeout
+        kwargs["time_limit"] = OURS_WARMUP_LIMIT_SHARE * timeout
     return name, kwargs, timeout
 
 
