@@ -98,11 +98,22 @@ class SolverSettings:
         Abort with :class:`TimeLimitExceeded` after this many seconds of exploration.
     progress_every:
         Call the progress callback after every this many regions.
+    processes:
+        1, or 2 to build in a second process the regions the exploration is likely to build next
+        (``services.explicit.prefetch``). Either gives the same partition on every run; the two start
+        some facet LPs from other points, so their facet points and centres differ, and a region whose
+        Chebyshev radius lies within the LPs' accuracy of ``RADIUS_TOL`` can be found by one and not
+        the other (MPQP1 #61: 33 441 regions and 33 440, the one of radius 1.06e-7).
     """
 
     max_regions: int = 100_000
     time_limit: float = 600.0
     progress_every: int = 25
+    processes: int = 1
+
+    def __post_init__(self) -> None:
+        if self.processes not in (1, 2):
+            raise ValueError(f"processes must be 1 or 2, got {self.processes}")
 
 
 #: Distance (scaled units) within which a region vertex counts as lying on a split hyperplane of the

@@ -192,10 +192,14 @@ def facet_centre(A: np.ndarray, b: np.ndarray, row: int, point: np.ndarray) -> n
     return _newton_centre(A, b, row, np.ascontiguousarray(point, dtype=float), FACET_CENTRE_ITERATIONS)
 
 
+#: What :func:`region_facets` returns: (rows, A_f, b_f, points, centre, radius), or None.
+Facets = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float] | None
+
+
 def region_facets(
     A: np.ndarray, b: np.ndarray, P: np.ndarray, p: np.ndarray, interior: np.ndarray | None,
     inconsistent_tol: float,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float] | None:
+) -> Facets:
     """The facets of a critical region {A θ ≤ b} ∩ {P θ ≤ p}, with a point on each and a centre.
 
     Returns (rows, A_f, b_f, points, centre, radius): ``rows`` indexes the stacked system [A; P] (one

@@ -14,6 +14,7 @@ the exploration again from any feasible point not yet covered, so the partition 
 from __future__ import annotations
 
 import bisect
+import contextlib
 import time
 from collections import deque
 from collections.abc import Callable, Sequence
@@ -30,6 +31,7 @@ from .dual_qp import INFEASIBLE, OPTIMAL, DualActiveSetQP, DualResult
 from .errors import InfeasibleProblemError, InvalidProblemError, RegionLimitExceeded, TimeLimitExceeded
 from .law import ExplicitLaw
 from .online import PointSolver
+from .prefetch import NOT_BUILT, RegionPrefetch, facets_from_starts
 from .problem import MPQP
 from .region import CriticalRegion
 
@@ -326,6 +328,10 @@ class _Explorer:
         self._support_lp: FixedPolytopeLP | None = None  # over (z, s), made at the first support
         self._last_guess: tuple[tuple[int, ...] | None, ActiveSetLaw | None] = (None, None)
         self._dependent: set[tuple[int, ...]] = set()  # guessed active sets that fail LICQ
+        # Each combinatorial neighbour sent to the prefetch and not built yet: the (region, facet) it
+        # lies across.
+        self._guessed_at: dict[tuple[int, ...], tuple[int, int]] = {}
+        self.prefetch: RegionPrefetch | None = None  # a second process building those ahead
 
     # -- limits and progress -------------------------------------------------------------------
     def _check_limits(self) -> None:
@@ -357,7 +363,7 @@ class _Explorer:
             return None
         self.seen.add(active)
         law = law or self.algebra.law(active)
-        found = polytope.region_facets(law.rows_A, law.rows_b, self.P, self.p, interior, MEMBERSHIP_TOL)
+        found = self._facets(law, interior)
         if found is None:
             return None
         rows, A, b, facet_points, center, radius = found
@@ -376,9 +382,48 @@ class _Explorer:
         self.regions_of_law.setdefault(key, []).append(number)
         self.queue.append(number)
         self._queued_facets += rows.size
+        if self.prefetch is not None:
+            self._send_neighbours(number)
         self._check_limits()
         self._report()
         return number
+
+    def _facets(self, law: ActiveSetLaw, interior: np.ndarray | None) -> polytope.Facets:
+        """``polytope.region_facets`` of the law's region from ``interior``; with a prefetch, from the
+        starts fixed when it was sent there, if it was (its answer, when it has arrived)."""
+        facet = None if self.prefetch is None else self._guessed_at.pop(law.active, None)
+        if facet is not None:
+            answer = self.prefetch.answer(law.active)
+            if answer is NOT_BUILT:
+                answer = facets_from_starts(law, self._starts(*facet), self.P, self.p)
+            if answer is not NOT_BUILT:
+                return answer
+        return polytope.region_facets(law.rows_A, law.rows_b, self.P, self.p, interior, MEMBERSHIP_TOL)
+
+    def _starts(self, number: int, row: int) -> np.ndarray:
+        """Where the neighbour across facet ``row`` of region ``number`` is built from: the facet's
+        point stepped ``FACET_STEP`` across, else (a step that leaves the neighbour, near another of
+        its facets) the facet's point."""
+        point = self.regions[number].points[row]
+        return np.array([point + FACET_STEP * self.regions[number].A[row], point])
+
+    def _send_neighbours(self, number: int) -> None:
+        """Send the prefetch each combinatorial neighbour of region ``number`` not sent before, noting
+        the facet it lies across: fixing the start of its facet LPs (:meth:`_starts`) when it is sent,
+        not when it is built, makes the partition the same whichever process builds it. A constraint
+        entering a full active set (|𝒜| = n_z) fails LICQ: the neighbour there is an exchange, found
+        by a point solve."""
+        region = self.regions[number]
+        active = region.law.active
+        full = len(active) == self.problem.nz
+        for row, (kind, index) in enumerate(zip(region.kinds, region.indices, strict=True)):
+            if kind == 2 or (kind == 0 and full):
+                continue
+            guess = _with(active, index) if kind == 0 else _without(active, active.index(index))
+            if guess in self.seen or guess in self._guessed_at:
+                continue
+            self._guessed_at[guess] = (number, row)
+            self.prefetch.send(guess, self._starts(number, row))
 
     def _region_at(self, s: np.ndarray, guess: tuple[int, ...] | None,
                    independent: bool = False, near: int | None = None) -> int | None:
@@ -808,7 +853,10 @@ def solve(
         raise InvalidProblemError(f"outputs must be indices in [0, {problem.nz}), got {list(selected)}")
     scaled, c, d = problem.scaled()
     explorer = _Explorer(scaled, settings, progress)
-    found = explorer.run()
+    with contextlib.ExitStack() as helpers:
+        if settings.processes == 2:
+            explorer.prefetch = helpers.enter_context(RegionPrefetch(scaled, explorer.P, explorer.p))
+        found = explorer.run()
     A_f, b_f = explorer.feasible_set()
     regions = _to_theta_units(found, explorer.rows, explorer.algebra, c, d)
     F_A, F_b = _rows_to_theta(A_f, b_f, c, d)

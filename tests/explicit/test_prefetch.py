@@ -1,0 +1,137 @@
+"""The second process that builds regions ahead (``SolverSettings.processes = 2``): the partition must
+not depend on which process built what, a helper that dies must lose nothing, and the helper must be
+stopped however the solve ends."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from services.explicit import ExplicitLaw, SolverSettings, TimeLimitExceeded, solve
+from services.explicit import prefetch as prefetch_module
+from services.explicit.prefetch import NOT_BUILT, RegionPrefetch, _pack, _unpack
+from tests.explicit.test_solver import _mpqp1_problem
+
+#: MPQP1 #1: 3510 regions in ~1 s, enough for the helper to answer thousands of them.
+_PROBLEM = 1
+
+
+def _partition(law: ExplicitLaw) -> list[tuple]:
+    """Every number of every region, exactly (bytes), in the order found."""
+    return [(r.active_set, r.A_r.tobytes(), r.b_r.tobytes(), r.K.tobytes(), r.k.tobytes(),
+             r.center.tobytes(), r.radius) for r in law.regions]
+
+
+class _Counted:
+    """Counts the answers the helper gave (facets, or a lower-dimensional verdict) and the regions of
+    each RegionPrefetch made while it is installed; remembers those prefetches."""
+
+    def __init__(self, monkeypatch: pytest.MonkeyPatch, kill_helper: bool = False) -> None:
+        self.helped = 0
+        self.asked = 0
+        self.made: list[RegionPrefetch] = []
+        answer, init = RegionPrefetch.answer, RegionPrefetch.__init__
+
+        def counted_answer(prefetch: RegionPrefetch, active: tuple[int, ...]):  # noqa: ANN202
+            got = answer(prefetch, active)
+            self.asked += 1
+            self.helped += got is not NOT_BUILT
+            return got
+
+        def remembered_init(prefetch: RegionPrefetch, *args, **kwargs) -> None:  # noqa: ANN002, ANN003
+            init(prefetch, *args, **kwargs)
+            self.made.append(prefetch)
+            if kill_helper:
+                prefetch._process.kill()
+                prefetch._process.join()
+
+        monkeypatch.setattr(RegionPrefetch, "answer", counted_answer)
+        monkeypatch.setattr(RegionPrefetch, "__init__", remembered_init)
+
+
+def test_the_partition_does_not_depend_on_which_process_builds_it(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Two runs with the helper, and one whose helper is killed at once (the exploration then builds
+    every region itself, from the same starts), give the same regions to the last bit."""
+    problem = _mpqp1_problem(_PROBLEM)
+    parallel = _Counted(monkeypatch)
+    first = solve(problem, settings=SolverSettings(processes=2))
+    second = solve(problem, settings=SolverSettings(processes=2))
+    assert parallel.helped > parallel.asked // 2  # the helper built most of them
+    monkeypatch.undo()
+    alone = _Counted(monkeypatch, kill_helper=True)
+    third = solve(problem, settings=SolverSettings(processes=2))
+    assert alone.asked > 1000 and alone.helped == 0
+    assert first.n_regions > 3000
+    assert _partition(first) == _partition(second) == _partition(third)
+
+
+def test_two_processes_find_the_regions_one_finds() -> None:
+    """Processes 1 and 2 start some facet LPs from other points: the same active sets (MPQP1 #1 has no
+    region near RADIUS_TOL), the same laws."""
+    problem = _mpqp1_problem(_PROBLEM)
+    serial = solve(problem)
+    parallel = solve(problem, settings=SolverSettings(processes=2))
+    laws = {r.active_set: (r.K, r.k) for r in serial.regions}
+    assert sorted(laws) == sorted(r.active_set for r in parallel.regions)
+    for r in parallel.regions:
+        np.testing.assert_allclose(r.K, laws[r.active_set][0], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(r.k, laws[r.active_set][1], rtol=0, atol=1e-9)
+
+
+def test_the_helper_is_stopped_when_the_solve_fails(monkeypatch: pytest.MonkeyPatch) -> None:
+    counted = _Counted(monkeypatch)
+    with pytest.raises(TimeLimitExceeded):
+        solve(_mpqp1_problem(_PROBLEM), settings=SolverSettings(processes=2, time_limit=0.2))
+    (prefetch,) = counted.made
+    assert prefetch._process.exitcode is not None  # ended and reaped, not left running
+
+
+def test_processes_other_than_one_or_two_are_refused() -> None:
+    with pytest.raises(ValueError, match="processes must be 1 or 2"):
+        SolverSettings(processes=3)
+
+
+def test_a_full_pipe_holds_guesses_back_instead_of_blocking(monkeypatch: pytest.MonkeyPatch) -> None:
+    """With room for one batch in the pipe, the solve still ends, with the same regions."""
+    problem = _mpqp1_problem(_PROBLEM)
+    expected = _partition(solve(problem, settings=SolverSettings(processes=2)))
+    monkeypatch.setattr(prefetch_module, "_widen", lambda connection: prefetch_module._BATCH_PAGES)
+    assert _partition(solve(problem, settings=SolverSettings(processes=2))) == expected
+
+
+_floats = st.floats(-1e3, 1e3, allow_nan=False)
+
+
+@st.composite
+def _answers(draw: st.DrawFn) -> tuple[int, list]:
+    n = draw(st.integers(1, 8))
+    answers: list = []
+    for _ in range(draw(st.integers(0, 6))):
+        kind = draw(st.sampled_from(["facets", "lower", "skipped"]))
+        if kind != "facets":
+            answers.append(None if kind == "lower" else NOT_BUILT)
+            continue
+        k = draw(st.integers(1, 5))
+        size = 2 * k * n + k + n + 1
+        values = np.array(draw(st.lists(_floats, min_size=size, max_size=size)))
+        rows = np.array(draw(st.lists(st.integers(0, 99), min_size=k, max_size=k)), dtype=np.int64)
+        A, b = values[:k * n].reshape(k, n), values[k * n:k * n + k]
+        points = values[k * n + k:2 * k * n + k].reshape(k, n)
+        answers.append((rows, A, b, points, values[-n - 1:-1], float(values[-1])))
+    return n, answers
+
+
+@settings(max_examples=100, deadline=None)
+@given(_answers())
+def test_packed_answers_unpack_to_themselves(case: tuple[int, list]) -> None:
+    n, answers = case
+    unpacked = _unpack(*_pack(answers), n)
+    assert len(unpacked) == len(answers)
+    for got, sent in zip(unpacked, answers, strict=True):
+        if sent is None or isinstance(sent, str):
+            assert got is sent or (isinstance(sent, str) and got is NOT_BUILT)
+            continue
+        for got_part, sent_part in zip(got, sent, strict=True):
+            np.testing.assert_array_equal(got_part, sent_part)
