@@ -20,6 +20,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--outputs", type=int, nargs="+", help="indices of z the law applies")
     parser.add_argument("--max-regions", type=int, default=SolverSettings.max_regions)
     parser.add_argument("--time-limit", type=float, default=SolverSettings.time_limit, help="seconds")
+    parser.add_argument("--processes", type=int, choices=(1, 2), default=SolverSettings.processes,
+                        help="2: a second process builds regions ahead (the same partition on every run)")
     parser.add_argument("--law", type=pathlib.Path, help="write the law file (JSON) here")
     parser.add_argument("--export-c", type=pathlib.Path, metavar="DIR", help="write controller.c/.h here")
     parser.add_argument("--plot", type=pathlib.Path, metavar="PNG", help="partition plot over θ0, θ1")
@@ -45,7 +47,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"empc solve: {exc}", file=sys.stderr)
         return 2
     bar = ProgressBar("exploring")
-    settings = SolverSettings(max_regions=args.max_regions, time_limit=args.time_limit)
+    settings = SolverSettings(max_regions=args.max_regions, time_limit=args.time_limit,
+                              processes=args.processes)
     try:
         law = solve(problem, outputs=args.outputs, settings=settings,
                     progress=lambda found, queued: bar.update(found, note=f"regions, {queued} facets queued"))

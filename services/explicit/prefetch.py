@@ -16,6 +16,7 @@ from __future__ import annotations
 import fcntl
 import multiprocessing
 import pickle
+import select
 from collections import deque
 from multiprocessing.connection import Connection
 
@@ -57,18 +58,23 @@ def facets_from_starts(law: ActiveSetLaw, starts: np.ndarray, P: np.ndarray, p: 
     return NOT_BUILT
 
 
-def _serve(problem: MPQP, P: np.ndarray, p: np.ndarray, jobs: Connection, answers: Connection) -> None:
+def _serve(problem: MPQP, P: np.ndarray, p: np.ndarray, jobs: Connection, answers: Connection,
+           theirs: tuple[Connection, ...]) -> None:
     """The helper process: answer each batch of guesses, (active sets, their starts), in order, until
-    the pipe closes. A guess that fails LICQ has no law here; the exploration decides it."""
+    the exploration's end of the pipe closes. A guess that fails LICQ has no law here; the exploration
+    decides it. ``theirs``, the exploration's ends, which the fork copied, are closed first: a copy
+    held here would keep the pipe open after the exploration's process had died."""
+    for connection in theirs:
+        connection.close()
     algebra = ActiveSetAlgebra(problem)
     while True:
         try:
             actives, starts = pickle.loads(jobs.recv_bytes())
-        except EOFError:
+            built = [facets_from_starts(algebra.law(active), points, P, p) if algebra.independent(active)
+                     else NOT_BUILT for active, points in zip(actives, starts, strict=True)]
+            answers.send_bytes(pickle.dumps(_pack(built), protocol=pickle.HIGHEST_PROTOCOL))
+        except (EOFError, BrokenPipeError):
             return
-        built = [facets_from_starts(algebra.law(active), points, P, p) if algebra.independent(active)
-                 else NOT_BUILT for active, points in zip(actives, starts, strict=True)]
-        answers.send_bytes(pickle.dumps(_pack(built), protocol=pickle.HIGHEST_PROTOCOL))
 
 
 def _pack(answers: list[polytope.Facets | str]) -> tuple[np.ndarray, np.ndarray]:
@@ -128,16 +134,23 @@ class RegionPrefetch:
     """
 
     def __init__(self, problem: MPQP, P: np.ndarray, p: np.ndarray) -> None:
+        if multiprocessing.current_process().daemon:
+            raise ValueError("processes=2 needs a process that may start another: this one is a "
+                             "daemonic multiprocessing worker (use processes=1 there)")
         context = multiprocessing.get_context("fork")
         jobs_out, self._jobs = context.Pipe(duplex=False)
         self._answers, answers_in = context.Pipe(duplex=False)
         self._capacity = _widen(self._jobs)
         _widen(answers_in)
-        self._process = context.Process(target=_serve, args=(problem, P, p, jobs_out, answers_in),
-                                        daemon=True, name="empc-region-prefetch")
+        self._process = context.Process(
+            target=_serve, args=(problem, P, p, jobs_out, answers_in, (self._jobs, self._answers)),
+            daemon=True, name="empc-region-prefetch")
         self._process.start()
         jobs_out.close()
         answers_in.close()
+        # Connection.poll builds a selector at each call (~10 µs, 6 % of MPQP1 #32's exploration).
+        self._arrivals = select.poll()
+        self._arrivals.register(self._answers.fileno(), select.POLLIN)
         self._ntheta = problem.ntheta
         self._backlog: deque[tuple[tuple[int, ...], np.ndarray]] = deque()  # (guess, its starts) unsent
         self._in_flight: list[tuple[list[tuple[int, ...]], int]] = []  # batches unanswered, their pages
@@ -195,7 +208,7 @@ class RegionPrefetch:
     def _read_arrived(self) -> None:
         """Read every answer that has arrived, without waiting; after a failure of the helper, none."""
         try:
-            while not self._failed and self._answers.poll():
+            while not self._failed and self._arrivals.poll(0):
                 answers = _unpack(*pickle.loads(self._answers.recv_bytes()), self._ntheta)
                 actives, pages = self._in_flight.pop(0)
                 self._pages_in_flight -= pages

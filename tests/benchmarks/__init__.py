@@ -138,14 +138,14 @@ BENCH_MAX_REGIONS = 2_000_000
 
 
 def ours_job(problem: dict, points: np.ndarray, time_limit: float, outputs: Sequence[int] | None = None,
-             max_regions: int = BENCH_MAX_REGIONS, centres: int = 0) -> dict:
+             max_regions: int = BENCH_MAX_REGIONS, centres: int = 0, processes: int = 1) -> dict:
     """``services.explicit.solve`` timed (the partition), then its regions evaluated at ``points`` by
     brute-force location (and, with ``centres`` > 0, at up to that many region Chebyshev centres,
     returned as ``centre_points``/``centre_values``). The search tree is left to :func:`ours_tree_job`."""
     from services.explicit import SolverSettings, solve
 
     mpqp = problem_from_dict(problem)
-    settings = SolverSettings(max_regions=max_regions, time_limit=time_limit)
+    settings = SolverSettings(max_regions=max_regions, time_limit=time_limit, processes=processes)
     _LAST.clear()
     start = time.perf_counter()
     law = solve(mpqp, outputs=outputs, settings=settings)
@@ -210,7 +210,8 @@ class TimedWorker:
 
     def _start(self) -> None:
         parent, child = self._context.Pipe()
-        self._process = self._context.Process(target=_worker_main, args=(child,), daemon=True)
+        # Not daemonic, so that a solve with processes=2 may start its helper; kill() and close() end it.
+        self._process = self._context.Process(target=_worker_main, args=(child,), daemon=False)
         self._process.start()
         child.close()
         self._conn = parent

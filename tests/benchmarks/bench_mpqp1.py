@@ -2,7 +2,7 @@
 
     .venv/bin/python -m tests.benchmarks.bench_mpqp1 [--limit 100] [--points 200] [--problems 1,2,3]
                                                      [--only ours|ppopt] [--ppopt-algorithm NAME] [--quick]
-                                                     [--tree-limit 30]
+                                                     [--tree-limit 30] [--processes 2]
 
 For every problem, each solver runs in its own worker process (``tests.benchmarks.TimedWorker``)
 with the same per-problem time limit: ours through ``SolverSettings.time_limit``, ppopt (which has
@@ -15,7 +15,11 @@ up to 100 of its region centres. Where a value differs from piqp's by more than 
 of both decide who is off: ``piqp_off`` counts the points where ours is KKT-exact and piqp's is not,
 ``own_err`` is the max error over the rest (``pp_`` alike for ppopt).
 
-Writes ``out/bench/mpqp1.{csv,md,json}`` (``mpqp1_<only>`` with --only) and prints the table,
+``--processes 2`` runs ours with ``SolverSettings.processes = 2`` (a second process builds regions
+ahead), so on two cores; ppopt stays serial.
+
+Writes ``out/bench/mpqp1.{csv,md,json}`` (``mpqp1_<only>`` with --only, ``_p2`` with --processes 2)
+and prints the table,
 the totals, the ratio of total times over the problems both finished, and region-count agreement.
 Targets (issue 2 §5): every problem within 100 s, ≥ 95 within 10 s, total ≥ 10× below ppopt,
 the same region count wherever ppopt finishes.
@@ -64,26 +68,26 @@ COLUMNS = ("problem", "nz", "m", "ntheta", "regions", "laws", "seconds", "depth"
            "same_regions", "oracle_failures", "notes")
 
 
-def _warmup(name: str, problem: dict, limit: float) -> tuple[str, dict, float]:
+def _warmup(name: str, problem: dict, limit: float, processes: int = 1) -> tuple[str, dict, float]:
     """An untimed solve of a small problem: imports, numba JIT, solver start-up. Ours runs without the
     benchmark's limit, which the compilation of a fresh clone (~40 s) would cut short."""
     timeout = max(120.0, 2 * limit)
     kwargs = {"problem": problem, "points": np.zeros((0, problem["theta_min"].size))}
     if name == "ours":
-        kwargs["time_limit"] = OURS_WARMUP_LIMIT_SHARE * timeout
+        kwargs.update(time_limit=OURS_WARMUP_LIMIT_SHARE * timeout, processes=processes)
     return name, kwargs, timeout
 
 
 def run(problems: list, limit: float, n_points: int, which: tuple[str, ...], seed: int = 0,
         partial: pathlib.Path | None = None, algorithm: str = PPOPT_ALGORITHM,
-        tree_limit: float = TREE_LIMIT) -> list[dict]:
+        tree_limit: float = TREE_LIMIT, processes: int = 1) -> list[dict]:
     """Both solvers on each problem; the rows so far are rewritten to ``partial`` after each one.
-    ``tree_limit`` 0 skips the search trees."""
+    ``tree_limit`` 0 skips the search trees; ``processes`` is ours (``SolverSettings.processes``)."""
     rng = np.random.default_rng(seed)
     rows = []
     smallest = problem_to_dict(min(problems, key=lambda p: p.problem.nz * p.problem.m).problem)
     warmups = {"ppopt": smallest, "ours": problem_to_dict(load_mpqp1()[OURS_WARMUP_PROBLEM - 1].problem)}
-    workers = {name: TimedWorker(_warmup(name, warmups[name], limit)) for name in which}
+    workers = {name: TimedWorker(_warmup(name, warmups[name], limit, processes)) for name in which}
     try:
         for item in problems:
             p = item.problem
@@ -103,7 +107,7 @@ def run(problems: list, limit: float, n_points: int, which: tuple[str, ...], see
                     row["oracle_failures"] = row.get("oracle_failures", 0) + chk["oracle_failures"]
             if "ours" in workers:
                 res = workers["ours"].run("ours", 1.5 * limit + 30.0, problem=data, points=points,
-                                          time_limit=limit, centres=100)
+                                          time_limit=limit, centres=100, processes=processes)
                 if "error" in res:
                     row["error"] = res["error"]
                 else:
@@ -183,7 +187,7 @@ def summarise(rows: list[dict], limit: float, which: tuple[str, ...],
 
 def main(quick: bool = False, *, problems: list[int] | None = None, limit: float | None = None,
          n_points: int | None = None, only: str | None = None, out_dir: pathlib.Path | None = None,
-         algorithm: str = PPOPT_ALGORITHM, tree_limit: float = TREE_LIMIT) -> dict:
+         algorithm: str = PPOPT_ALGORITHM, tree_limit: float = TREE_LIMIT, processes: int = 1) -> dict:
     """Run the benchmark; ``quick``: 3 small problems, 30 s limit, 30 points, output in out/bench/quick."""
     which = ("ppopt", "ours") if only is None else (only,)
     if "ppopt" in which and not ppopt_available():
@@ -200,9 +204,11 @@ def main(quick: bool = False, *, problems: list[int] | None = None, limit: float
     name = "mpqp1" if only is None else f"mpqp1_{only}"
     if algorithm != PPOPT_ALGORITHM and "ppopt" in which:
         name += f"_{algorithm}"
+    if processes != 1:
+        name += f"_p{processes}"
     rows = run(selected, limit, n_points, which, partial=out_dir / f"{name}.partial.json",
-               algorithm=algorithm, tree_limit=tree_limit)
-    summary = summarise(rows, limit, which, algorithm)
+               algorithm=algorithm, tree_limit=tree_limit, processes=processes)
+    summary = {"ours_processes": processes, **summarise(rows, limit, which, algorithm)}
     summary["wall_s"] = time.perf_counter() - start
     notes = [f"{k}: {v}" for k, v in summary.items()]
     write_table(name, COLUMNS, rows, notes, out_dir)
@@ -222,6 +228,8 @@ def _cli() -> None:
                         help="a name of ppopt's mpqp_algorithm enum, e.g. geometric, combinatorial_graph")
     parser.add_argument("--tree-limit", type=float, default=TREE_LIMIT,
                         help="seconds to build each search tree; 0 skips the trees")
+    parser.add_argument("--processes", type=int, choices=(1, 2), default=1,
+                        help="ours: SolverSettings.processes (2: a second process builds regions ahead)")
     args = parser.parse_args()
     problems = None
     if args.problems:
@@ -230,7 +238,7 @@ def _cli() -> None:
             lo, _, hi = part.partition("-")
             problems += list(range(int(lo), int(hi or lo) + 1))
     main(args.quick, problems=problems, limit=args.limit, n_points=args.points, only=args.only,
-         algorithm=args.ppopt_algorithm, tree_limit=args.tree_limit)
+         algorithm=args.ppopt_algorithm, tree_limit=args.tree_limit, processes=args.processes)
 
 
 if __name__ == "__main__":

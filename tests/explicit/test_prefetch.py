@@ -4,6 +4,12 @@ stopped however the solve ends."""
 
 from __future__ import annotations
 
+import multiprocessing
+import os
+import signal
+import time
+from multiprocessing.connection import Connection
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -88,6 +94,52 @@ def test_the_helper_is_stopped_when_the_solve_fails(monkeypatch: pytest.MonkeyPa
     assert prefetch._process.exitcode is not None  # ended and reaped, not left running
 
 
+def _solve_telling_the_helper(connection: Connection) -> None:
+    """In a spawned process: a long solve with processes=2, which sends its helper's pid first."""
+    made = RegionPrefetch.__init__
+
+    def telling(prefetch: RegionPrefetch, *args, **kwargs) -> None:  # noqa: ANN002, ANN003
+        made(prefetch, *args, **kwargs)
+        connection.send(prefetch._process.pid)
+
+    RegionPrefetch.__init__ = telling
+    solve(_mpqp1_problem(28), settings=SolverSettings(processes=2, time_limit=60.0))
+
+
+def _running(pid: int) -> bool:
+    """Whether process ``pid`` exists and is not a zombie."""
+    try:
+        with open(f"/proc/{pid}/stat") as stat:
+            return stat.read().rpartition(")")[2].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+def test_the_helper_ends_when_the_exploring_process_is_killed() -> None:
+    """SIGKILL leaves no time to stop the helper: it must end by itself, on the closed pipe."""
+    ours, theirs = multiprocessing.Pipe()
+    explorer = multiprocessing.get_context("spawn").Process(target=_solve_telling_the_helper, args=(theirs,))
+    explorer.start()
+    helper = None
+    try:
+        assert ours.poll(120.0), "the solve did not start its helper"
+        helper = ours.recv()
+        time.sleep(1.0)  # well into the exploration: the helper is building
+        assert _running(helper)
+        explorer.kill()
+        explorer.join(10.0)
+        deadline = time.monotonic() + 20.0
+        while _running(helper) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not _running(helper)
+    finally:
+        if explorer.is_alive():
+            explorer.kill()
+            explorer.join(10.0)
+        if helper is not None and _running(helper):
+            os.kill(helper, signal.SIGKILL)
+
+
 def test_processes_other_than_one_or_two_are_refused() -> None:
     with pytest.raises(ValueError, match="processes must be 1 or 2"):
         SolverSettings(processes=3)
@@ -131,7 +183,7 @@ def test_packed_answers_unpack_to_themselves(case: tuple[int, list]) -> None:
     assert len(unpacked) == len(answers)
     for got, sent in zip(unpacked, answers, strict=True):
         if sent is None or isinstance(sent, str):
-            assert got is sent or (isinstance(sent, str) and got is NOT_BUILT)
+            assert got is sent
             continue
         for got_part, sent_part in zip(got, sent, strict=True):
             np.testing.assert_array_equal(got_part, sent_part)
