@@ -116,6 +116,10 @@ class SolverSettings:
             raise ValueError(f"processes must be 1 or 2, got {self.processes}")
 
 
+#: Regions found before the prefetch's process starts (processes=2): forking costs ~50 ms, more than
+#: small problems take (MPQP1: 59 problems under 0.2 s took 2.4 s alone, 5.4 s with it from the start).
+PREFETCH_AFTER_REGIONS = 2000
+
 #: Distance (scaled units) within which a region vertex counts as lying on a split hyperplane of the
 #: search tree; a region with vertices beyond it on both sides is cut in two.
 TREE_VERTEX_TOL = 1e-9

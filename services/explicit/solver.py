@@ -25,7 +25,14 @@ import numpy as np
 
 from . import polytope
 from ._lp import FixedPolytopeLP, linprog
-from ._settings import EXCHANGE_COEFFICIENT, FACET_STEP, MEMBERSHIP_TOL, RADIUS_TOL, SolverSettings
+from ._settings import (
+    EXCHANGE_COEFFICIENT,
+    FACET_STEP,
+    MEMBERSHIP_TOL,
+    PREFETCH_AFTER_REGIONS,
+    RADIUS_TOL,
+    SolverSettings,
+)
 from .active_set import ActiveSetAlgebra, ActiveSetLaw
 from .dual_qp import INFEASIBLE, OPTIMAL, DualActiveSetQP, DualResult
 from .errors import InfeasibleProblemError, InvalidProblemError, RegionLimitExceeded, TimeLimitExceeded
@@ -304,7 +311,8 @@ class _Region:
 
 
 class _Explorer:
-    def __init__(self, problem: MPQP, settings: SolverSettings, progress: ProgressCallback | None) -> None:
+    def __init__(self, problem: MPQP, settings: SolverSettings, progress: ProgressCallback | None,
+                 helpers: contextlib.ExitStack | None = None) -> None:
         self.problem = problem
         self.settings = settings
         self.progress = progress
@@ -328,10 +336,11 @@ class _Explorer:
         self._support_lp: FixedPolytopeLP | None = None  # over (z, s), made at the first support
         self._last_guess: tuple[tuple[int, ...] | None, ActiveSetLaw | None] = (None, None)
         self._dependent: set[tuple[int, ...]] = set()  # guessed active sets that fail LICQ
-        # Each combinatorial neighbour sent to the prefetch and not built yet: the (region, facet) it
-        # lies across.
+        # With processes=2, each combinatorial neighbour guessed and not built yet: the (region, facet)
+        # it lies across.
         self._guessed_at: dict[tuple[int, ...], tuple[int, int]] = {}
         self.prefetch: RegionPrefetch | None = None  # a second process building those ahead
+        self._helpers = helpers  # which stops the prefetch; with processes=2
 
     # -- limits and progress -------------------------------------------------------------------
     def _check_limits(self) -> None:
@@ -382,18 +391,18 @@ class _Explorer:
         self.regions_of_law.setdefault(key, []).append(number)
         self.queue.append(number)
         self._queued_facets += rows.size
-        if self.prefetch is not None:
-            self._send_neighbours(number)
+        if self._helpers is not None:
+            self._note_neighbours(number)
         self._check_limits()
         self._report()
         return number
 
     def _facets(self, law: ActiveSetLaw, interior: np.ndarray | None) -> polytope.Facets:
-        """``polytope.region_facets`` of the law's region from ``interior``; with a prefetch, from the
-        starts fixed when it was sent there, if it was (its answer, when it has arrived)."""
-        facet = None if self.prefetch is None else self._guessed_at.pop(law.active, None)
+        """``polytope.region_facets`` of the law's region from ``interior``; with processes=2, from the
+        starts fixed when it was guessed, if it was (the prefetch's answer, when it has arrived)."""
+        facet = self._guessed_at.pop(law.active, None)
         if facet is not None:
-            answer = self.prefetch.answer(law.active)
+            answer = NOT_BUILT if self.prefetch is None else self.prefetch.answer(law.active)
             if answer is NOT_BUILT:
                 answer = facets_from_starts(law, self._starts(*facet), self.P, self.p)
             if answer is not NOT_BUILT:
@@ -407,12 +416,13 @@ class _Explorer:
         point = self.regions[number].points[row]
         return np.array([point + FACET_STEP * self.regions[number].A[row], point])
 
-    def _send_neighbours(self, number: int) -> None:
-        """Send the prefetch each combinatorial neighbour of region ``number`` not sent before, noting
-        the facet it lies across: fixing the start of its facet LPs (:meth:`_starts`) when it is sent,
-        not when it is built, makes the partition the same whichever process builds it. A constraint
-        entering a full active set (|𝒜| = n_z) fails LICQ: the neighbour there is an exchange, found
-        by a point solve."""
+    def _note_neighbours(self, number: int) -> None:
+        """With processes=2: note the facet of region ``number`` across which each combinatorial
+        neighbour not guessed before lies, and send it to the prefetch. Fixing the start of its facet
+        LPs (:meth:`_starts`) when it is guessed, not when it is built, makes the partition the same
+        whichever process builds it. The prefetch starts once ``PREFETCH_AFTER_REGIONS`` regions are
+        found, with every guess noted and not built by then. A constraint entering a full active set
+        (|𝒜| = n_z) fails LICQ: the neighbour there is an exchange, found by a point solve."""
         region = self.regions[number]
         active = region.law.active
         full = len(active) == self.problem.nz
@@ -423,7 +433,12 @@ class _Explorer:
             if guess in self.seen or guess in self._guessed_at:
                 continue
             self._guessed_at[guess] = (number, row)
-            self.prefetch.send(guess, self._starts(number, row))
+            if self.prefetch is not None:
+                self.prefetch.send(guess, self._starts(number, row))
+        if self.prefetch is None and len(self.regions) >= PREFETCH_AFTER_REGIONS:
+            self.prefetch = self._helpers.enter_context(RegionPrefetch(self.problem, self.P, self.p))
+            for guess, facet in self._guessed_at.items():
+                self.prefetch.send(guess, self._starts(*facet))
 
     def _region_at(self, s: np.ndarray, guess: tuple[int, ...] | None,
                    independent: bool = False, near: int | None = None) -> int | None:
@@ -852,10 +867,8 @@ def solve(
     if not selected or any(not 0 <= i < problem.nz for i in selected):
         raise InvalidProblemError(f"outputs must be indices in [0, {problem.nz}), got {list(selected)}")
     scaled, c, d = problem.scaled()
-    explorer = _Explorer(scaled, settings, progress)
     with contextlib.ExitStack() as helpers:
-        if settings.processes == 2:
-            explorer.prefetch = helpers.enter_context(RegionPrefetch(scaled, explorer.P, explorer.p))
+        explorer = _Explorer(scaled, settings, progress, helpers if settings.processes == 2 else None)
         found = explorer.run()
     A_f, b_f = explorer.feasible_set()
     regions = _to_theta_units(found, explorer.rows, explorer.algebra, c, d)

@@ -97,5 +97,12 @@ def _check_loop(result: dict) -> None:
     assert result["controller_answer_s"] > 0 and 0 < rate["ceiling"] < rate["bus_alone_best"]
 
 
-CHECKS = {"mpqp1": _check_mpqp1, "empsc": _check_empsc, "online_eval": _check_online_eval,
-          "point_qp": _check_point_qp, "loop": _check_loop}
+def _check_processes(result: dict) -> None:
+    (row,) = result["rows"]
+    assert row["same_partition_each_round"] == "yes", row
+    assert row["regions_1"] == row["regions_2"] > 3000, row  # MPQP1 #1: no region near RADIUS_TOL
+    assert row["seconds_1"] > 0 and row["seconds_2"] > 0
+
+
+CHECKS = {"mpqp1": _check_mpqp1, "processes": _check_processes, "empsc": _check_empsc,
+          "online_eval": _check_online_eval, "point_qp": _check_point_qp, "loop": _check_loop}

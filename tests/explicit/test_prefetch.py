@@ -15,12 +15,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from services.explicit import ExplicitLaw, SolverSettings, TimeLimitExceeded, solve
+from services.explicit import ExplicitLaw, RegionLimitExceeded, SolverSettings, solve
 from services.explicit import prefetch as prefetch_module
+from services.explicit._settings import PREFETCH_AFTER_REGIONS
 from services.explicit.prefetch import NOT_BUILT, RegionPrefetch, _pack, _unpack
 from tests.explicit.test_solver import _mpqp1_problem
 
-#: MPQP1 #1: 3510 regions in ~1 s, enough for the helper to answer thousands of them.
+#: MPQP1 #1: 3510 regions in ~1 s; the helper starts at the 2000th and answers most of the rest.
 _PROBLEM = 1
 
 
@@ -58,13 +59,13 @@ class _Counted:
 
 
 def test_the_partition_does_not_depend_on_which_process_builds_it(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Two runs with the helper, and one whose helper is killed at once (the exploration then builds
-    every region itself, from the same starts), give the same regions to the last bit."""
+    """Two runs with the helper, and one whose helper is killed as it starts (the exploration then
+    builds every region itself, from the same starts), give the same regions to the last bit."""
     problem = _mpqp1_problem(_PROBLEM)
     parallel = _Counted(monkeypatch)
     first = solve(problem, settings=SolverSettings(processes=2))
     second = solve(problem, settings=SolverSettings(processes=2))
-    assert parallel.helped > parallel.asked // 2  # the helper built most of them
+    assert parallel.helped > parallel.asked // 2  # once started, the helper built most of them
     monkeypatch.undo()
     alone = _Counted(monkeypatch, kill_helper=True)
     third = solve(problem, settings=SolverSettings(processes=2))
@@ -88,8 +89,9 @@ def test_two_processes_find_the_regions_one_finds() -> None:
 
 def test_the_helper_is_stopped_when_the_solve_fails(monkeypatch: pytest.MonkeyPatch) -> None:
     counted = _Counted(monkeypatch)
-    with pytest.raises(TimeLimitExceeded):
-        solve(_mpqp1_problem(_PROBLEM), settings=SolverSettings(processes=2, time_limit=0.2))
+    with pytest.raises(RegionLimitExceeded):  # after the helper started, at PREFETCH_AFTER_REGIONS
+        solve(_mpqp1_problem(_PROBLEM), settings=SolverSettings(processes=2,
+                                                                max_regions=PREFETCH_AFTER_REGIONS + 500))
     (prefetch,) = counted.made
     assert prefetch._process.exitcode is not None  # ended and reaped, not left running
 
