@@ -51,11 +51,17 @@ _KIND_NOT_BUILT, _KIND_LOWER_DIMENSIONAL, _KIND_FACETS = 0, 1, 2
 def facets_from_starts(law: ActiveSetLaw, starts: np.ndarray, P: np.ndarray, p: np.ndarray
                        ) -> polytope.Facets | str:
     """``polytope.region_facets`` of the law's region {rows_A θ ≤ rows_b} ∩ {P θ ≤ p}, started from the
-    first of the points ``starts`` (one a row) that the law's rows hold; ``NOT_BUILT`` when none does."""
+    first of the points ``starts`` (one a row) that the law's rows hold and that finds it
+    full-dimensional; None when those all find it lower-dimensional (a Chebyshev LP from a point on
+    its boundary can stop short on a sliver that another start finds: MPQP1 #61, radius 1.06e-7);
+    ``NOT_BUILT`` when no start lies in it."""
+    found: polytope.Facets | str = NOT_BUILT
     for start in starts:
         if polytope.max_violation(law.rows_A, law.rows_b, start) <= MEMBERSHIP_TOL:
-            return polytope.region_facets(law.rows_A, law.rows_b, P, p, start, MEMBERSHIP_TOL)
-    return NOT_BUILT
+            found = polytope.region_facets(law.rows_A, law.rows_b, P, p, start, MEMBERSHIP_TOL)
+            if found is not None:
+                return found
+    return found
 
 
 def _serve(problem: MPQP, P: np.ndarray, p: np.ndarray, jobs: Connection, answers: Connection,

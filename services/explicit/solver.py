@@ -410,11 +410,12 @@ class _Explorer:
         return polytope.region_facets(law.rows_A, law.rows_b, self.P, self.p, interior, MEMBERSHIP_TOL)
 
     def _starts(self, number: int, row: int) -> np.ndarray:
-        """Where the neighbour across facet ``row`` of region ``number`` is built from: the facet's
-        point stepped ``FACET_STEP`` across, else (a step that leaves the neighbour, near another of
-        its facets) the facet's point."""
-        point = self.regions[number].points[row]
-        return np.array([point + FACET_STEP * self.regions[number].A[row], point])
+        """Where the neighbour across facet ``row`` of region ``number`` is built from: the points the
+        crossing from the facet's centre steps to (``_STEPS``, the starts a one-process run mostly has),
+        then the facet's point itself, on the neighbour's boundary."""
+        region = self.regions[number]
+        centre, normal = polytope.facet_centre(region.A, region.b, row, region.points[row]), region.A[row]
+        return np.array([centre + step * normal for step in _STEPS] + [region.points[row]])
 
     def _note_neighbours(self, number: int) -> None:
         """With processes=2: note the facet of region ``number`` across which each combinatorial
