@@ -38,7 +38,7 @@ _PIPE_BYTES = 1 << 20
 #: A pipe's buffer is made of pages; a message may start a new one, and its length header straddle one.
 _PAGE_BYTES = 4096
 #: Pages a batch of guesses takes in the pipe, for the test of room before it is packed (which a batch
-#: larger than this passes again once packed): 16 × (2 × 8 floats + 8 ints) in ~2 kB at MPQP1's sizes.
+#: larger than this passes again once packed): 16 × (5 × 8 floats + 8 ints) in ~5.5 kB at MPQP1's sizes.
 _BATCH_PAGES = 3
 #: fcntl's commands to set and get a pipe's buffer size (Linux).
 _F_SETPIPE_SZ, _F_GETPIPE_SZ = 1031, 1032
