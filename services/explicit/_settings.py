@@ -103,7 +103,7 @@ class SolverSettings:
         (``services.explicit.prefetch``). Either gives the same partition on every run; the two start
         some facet LPs from other points, so their facet points and centres differ, and a region whose
         Chebyshev radius lies within the LPs' accuracy of ``RADIUS_TOL`` can be found by one and not
-        the other (MPQP1 #61: 33 441 regions and 33 440, the one of radius 1.06e-7).
+        the other (MPQP1 #28: 81 479 regions with one process, 81 480 with two).
     """
 
     max_regions: int = 100_000
