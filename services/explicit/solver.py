@@ -115,12 +115,12 @@ class _RowStore:
         end = offset + b.size
         if end > self._b.size:
             capacity = max(2 * self._b.size, end)
-            self._A = np.resize(self._A, (capacity, self._A.shape[1]))
-            self._b = np.resize(self._b, capacity)
-            self._points = np.resize(self._points, (capacity, self._points.shape[1]))
-            self._crossed = np.resize(self._crossed, capacity)
+            self._A = _grown(self._A, capacity, offset)
+            self._b = _grown(self._b, capacity, offset)
+            self._points = _grown(self._points, capacity, offset)
+            self._crossed = _grown(self._crossed, capacity, offset)
         if self._regions == self._ends.size:
-            self._ends = np.resize(self._ends, 2 * self._ends.size)
+            self._ends = _grown(self._ends, 2 * self._ends.size, self._regions)
         self._A[self._size:end] = A
         self._b[self._size:end] = b
         self._points[self._size:end] = points
@@ -150,6 +150,14 @@ class _RowStore:
         A, b, ends = self.view()
         found = _first_containing(A, b, ends, s, tol, tol if loose is None else loose)
         return None if found < 0 else int(found)
+
+
+def _grown(buffer: np.ndarray, capacity: int, used: int) -> np.ndarray:
+    """A buffer of ``capacity`` rows holding the first ``used`` rows of ``buffer`` (np.resize copied all
+    of it twice, filling the new rows with repeats: ~1 % of MPQP1 #28's exploration at 1.8·10⁶ rows)."""
+    grown = np.empty((capacity,) + buffer.shape[1:], dtype=buffer.dtype)
+    grown[:used] = buffer[:used]
+    return grown
 
 
 @numba.njit(cache=True)
@@ -282,16 +290,37 @@ def _without(active: tuple[int, ...], at: int) -> tuple[int, ...]:
     return active[:at] + active[at + 1:]
 
 
-def _row_origins(law: ActiveSetLaw, rows: list[int]) -> tuple[list[int], list[int]]:
+def _row_origins(law: ActiveSetLaw, rows: np.ndarray) -> tuple[list[int], list[int]]:
     """Kind and origin of each of ``rows`` of the stacked system [rows_A; P] θ ≤ [rows_b; p] of ``law``:
     0 and the constraint for a primal row (one per inactive constraint, ascending), 1 and the
     constraint for a dual row (one per active one), 2 and the parameter-set row for the rest."""
-    active, m = law.active, law.rows_b.size
-    primal = m - len(active)
-    excluded = set(active)
-    inactive = [i for i in range(m) if i not in excluded]
-    kinds = [0 if r < primal else 1 if r < m else 2 for r in rows]
-    indices = [inactive[r] if r < primal else active[r - primal] if r < m else r - m for r in rows]
+    kinds, indices = _row_origins_of(np.array(law.active, dtype=np.int64), law.rows_b.size,
+                                     rows.astype(np.int64, copy=False))
+    return kinds.tolist(), indices.tolist()
+
+
+@numba.njit(cache=True)
+def _row_origins_of(active: np.ndarray, m: int, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Kernel of :func:`_row_origins` (compiled: the list of inactive constraints alone, built in
+    Python, cost ~10 µs a region)."""
+    primal = m - active.size
+    inactive = np.empty(primal, np.int64)
+    taken = 0
+    for i in range(m):
+        if taken < active.size and active[taken] == i:
+            taken += 1
+        else:
+            inactive[i - taken] = i
+    kinds = np.empty(rows.size, np.int64)
+    indices = np.empty(rows.size, np.int64)
+    for q in range(rows.size):
+        r = rows[q]
+        if r < primal:
+            kinds[q], indices[q] = 0, inactive[r]
+        elif r < m:
+            kinds[q], indices[q] = 1, active[r - primal]
+        else:
+            kinds[q], indices[q] = 2, r - m
     return kinds, indices
 
 
@@ -339,6 +368,9 @@ class _Explorer:
         # With processes=2, each combinatorial neighbour guessed and not built yet: the (region, facet)
         # it lies across.
         self._guessed_at: dict[tuple[int, ...], tuple[int, int]] = {}
+        # With processes=2, the facet centres that :meth:`_starts` computed, by region and row, until the
+        # region's facets are crossed: the crossing from that centre needs the same point.
+        self._centres: dict[int, dict[int, np.ndarray]] = {}
         self.prefetch: RegionPrefetch | None = None  # a second process building those ahead
         self._helpers = helpers  # which stops the prefetch; with processes=2
 
@@ -383,7 +415,7 @@ class _Explorer:
             if self._contains(other, center, tol=-0.5 * radius):
                 self.region_of_active[active] = other
                 return other
-        kinds, indices = _row_origins(law, rows.tolist())
+        kinds, indices = _row_origins(law, rows)
         offset = self.rows.append(A, b, facet_points)
         self.regions.append(_Region(law, A, b, kinds, indices, center, radius, facet_points, offset))
         number = len(self.regions) - 1
@@ -413,9 +445,18 @@ class _Explorer:
         """Where the neighbour across facet ``row`` of region ``number`` is built from: the points the
         crossing from the facet's centre steps to (``_STEPS``, the starts a one-process run mostly has),
         then the facet's point itself, on the neighbour's boundary."""
+        centre, normal = self._facet_centre(number, row), self.regions[number].A[row]
+        return np.array([centre + step * normal for step in _STEPS] + [self.regions[number].points[row]])
+
+    def _facet_centre(self, number: int, row: int) -> np.ndarray:
+        """``polytope.facet_centre`` of facet ``row`` of region ``number``, from the facet's point; with
+        processes=2, the one kept when a guess across it went to the prefetch (its crossing would
+        compute it again)."""
+        cached = self._centres.get(number, {}).get(row)
+        if cached is not None:
+            return cached
         region = self.regions[number]
-        centre, normal = polytope.facet_centre(region.A, region.b, row, region.points[row]), region.A[row]
-        return np.array([centre + step * normal for step in _STEPS] + [region.points[row]])
+        return polytope.facet_centre(region.A, region.b, row, region.points[row])
 
     def _note_neighbours(self, number: int) -> None:
         """With processes=2: note the facet of region ``number`` across which each combinatorial
@@ -435,6 +476,7 @@ class _Explorer:
                 continue
             self._guessed_at[guess] = (number, row)
             if self.prefetch is not None:
+                self._centres.setdefault(number, {})[row] = self._facet_centre(number, row)
                 self.prefetch.send(guess, self._starts(number, row))
         if self.prefetch is None and len(self.regions) >= PREFETCH_AFTER_REGIONS:
             self.prefetch = self._helpers.enter_context(RegionPrefetch(self.problem, self.P, self.p))
@@ -559,6 +601,7 @@ class _Explorer:
                                        independent=region.kinds[row] == 1)
             else:
                 self._cross_from_centre(number, row, guess)
+        self._centres.pop(number, None)
 
     def _across_to_known(
         self, number: int, rows: list[int], guesses: list[tuple[int, ...]]
@@ -607,7 +650,7 @@ class _Explorer:
         if self._on_boundary(normal, float(region.b[row])):
             self.boundary.append((normal, float(region.b[row])))
             return
-        point = polytope.facet_centre(region.A, region.b, row, region.points[row])
+        point = self._facet_centre(number, row)
         for step in _STEPS:
             s = point + step * normal
             if not self._in_parameter_set(s):
@@ -892,8 +935,10 @@ def _to_theta_units(
     """The regions found in scaled s = (θ − c)/d (their rows stacked in ``rows``), with their laws and
     value functions rewritten in θ; batched over the regions, since numpy's calls on each region's
     small matrices cost ~10x their arithmetic (MPQP1 #28, 81 473 regions: ~2 s one region at a time)."""
-    K_s = np.stack([r.law.K for r in found])
-    k_s = np.stack([r.law.k for r in found])
+    nz, ntheta = found[0].law.K.shape
+    # One concatenation of the regions' small arrays costs a third of np.stack's per-array wrapping.
+    K_s = np.concatenate([r.law.K for r in found]).reshape(-1, nz, ntheta)
+    k_s = np.concatenate([r.law.k for r in found]).reshape(-1, nz)
     Q_s, q_s, c_s = algebra.value_functions(K_s, k_s)
     K = K_s / d
     k = k_s - K @ c
