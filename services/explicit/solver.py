@@ -15,9 +15,11 @@ from __future__ import annotations
 
 import bisect
 import contextlib
+import gc
+import threading
 import time
 from collections import deque
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
 import numba
@@ -47,6 +49,8 @@ ProgressCallback = Callable[[int, int], None]
 
 #: Steps tried across a facet, in scaled units, shrinking until the neighbour touches the facet.
 _STEPS = (FACET_STEP, FACET_STEP / 10, FACET_STEP / 100, FACET_STEP / 1000)
+#: ``_STEPS`` as a column, to step from one point along a normal by each at once.
+_STEP_COLUMN = np.array(_STEPS)[:, None]
 #: A neighbour "touches" the facet when the facet point violates none of its rows by more than this.
 _TOUCH_TOL = 1e-8
 #: Steps across a facet from the facet's own point into a known neighbour (``_Explorer._across_to_known``):
@@ -445,8 +449,11 @@ class _Explorer:
         """Where the neighbour across facet ``row`` of region ``number`` is built from: the points the
         crossing from the facet's centre steps to (``_STEPS``, the starts a one-process run mostly has),
         then the facet's point itself, on the neighbour's boundary."""
-        centre, normal = self._facet_centre(number, row), self.regions[number].A[row]
-        return np.array([centre + step * normal for step in _STEPS] + [self.regions[number].points[row]])
+        region = self.regions[number]
+        starts = np.empty((len(_STEPS) + 1, self.problem.ntheta))
+        starts[:-1] = self._facet_centre(number, row) + _STEP_COLUMN * region.A[row]
+        starts[-1] = region.points[row]
+        return starts
 
     def _facet_centre(self, number: int, row: int) -> np.ndarray:
         """``polytope.facet_centre`` of facet ``row`` of region ``number``, from the facet's point; with
@@ -911,14 +918,48 @@ def solve(
     if not selected or any(not 0 <= i < problem.nz for i in selected):
         raise InvalidProblemError(f"outputs must be indices in [0, {problem.nz}), got {list(selected)}")
     scaled, c, d = problem.scaled()
-    with contextlib.ExitStack() as helpers:
+    with _COLLECTOR.paused(), contextlib.ExitStack() as helpers:
         explorer = _Explorer(scaled, settings, progress, helpers if settings.processes == 2 else None)
         found = explorer.run()
-    A_f, b_f = explorer.feasible_set()
-    regions = _to_theta_units(found, explorer.rows, explorer.algebra, c, d)
+        A_f, b_f = explorer.feasible_set()
+        regions = _to_theta_units(found, explorer.rows, explorer.algebra, c, d)
     F_A, F_b = _rows_to_theta(A_f, b_f, c, d)
     return ExplicitLaw.from_regions(problem, regions, selected, F_A, F_b,
                                     seconds=time.perf_counter() - explorer.started)
+
+
+class _CollectorPause:
+    """Python's cyclic garbage collector switched off while any solve runs, and back as it was after
+    the last one ends, whichever thread runs them.
+
+    An exploration keeps ~10⁶ tuples, arrays and records alive and puts none of them in a reference
+    cycle, yet every full collection walks all of them: 2.6 % of MPQP1 #28's solve (1.15 s of 44 s in
+    1024 collections), a share that grows with the regions. Reference counting still frees everything
+    that the exploration drops; a cycle made meanwhile waits for the next collection after the solve.
+    """
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._running = 0
+        self._was_enabled = False
+
+    @contextlib.contextmanager
+    def paused(self) -> Iterator[None]:
+        with self._lock:
+            if self._running == 0:
+                self._was_enabled = gc.isenabled()
+                gc.disable()
+            self._running += 1
+        try:
+            yield
+        finally:
+            with self._lock:
+                self._running -= 1
+                if self._running == 0 and self._was_enabled:
+                    gc.enable()
+
+
+_COLLECTOR = _CollectorPause()
 
 
 def _rows_to_theta(

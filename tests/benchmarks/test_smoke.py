@@ -106,3 +106,15 @@ def _check_processes(result: dict) -> None:
 
 CHECKS = {"mpqp1": _check_mpqp1, "processes": _check_processes, "empsc": _check_empsc,
           "online_eval": _check_online_eval, "point_qp": _check_point_qp, "loop": _check_loop}
+
+
+def test_processes_within_a_time_limit():
+    """``bench_processes --limit``: solves stopped at the limit report the regions found by then."""
+    from tests.benchmarks.bench_processes import main
+
+    (row,) = main(quick=True, limit=0.3)["rows"]  # MPQP1 #1 takes ~1 s, 3510 regions
+    assert row["finished_1"] == row["finished_2"] == "no", row
+    assert 0 < row["regions_1"] < 3510 and 0 < row["regions_2"] < 3510, row
+    assert row["regions_ratio_2_over_1"] == round(row["regions_2"] / row["regions_1"], 3)
+    with pytest.raises(ValueError, match="--limit"):
+        main(quick=True, limit=0.0)

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import gc
 import json
+import threading
 
 import numpy as np
 import pytest
@@ -95,6 +97,51 @@ def test_progress_reports_regions() -> None:
           progress=lambda found, queued: seen.append((found, queued)))
     assert seen and seen[-1] == (9, 0)
     assert [found for found, _ in seen] == sorted(found for found, _ in seen)
+
+
+def test_the_garbage_collector_is_off_during_a_solve_and_restored_after() -> None:
+    during: list[bool] = []
+    solve(projection_problem(), settings=SolverSettings(progress_every=1),
+          progress=lambda found, queued: during.append(gc.isenabled()))
+    assert during and not any(during)
+    assert gc.isenabled()
+    with pytest.raises(RegionLimitExceeded):
+        solve(projection_problem(), settings=SolverSettings(max_regions=2))
+    assert gc.isenabled()
+    gc.disable()
+    try:
+        solve(projection_problem())
+        assert not gc.isenabled()
+    finally:
+        gc.enable()
+
+
+def test_overlapping_solves_in_threads_leave_the_collector_as_it_was() -> None:
+    """The solve that started first ends first: the collector stays off until the other ends too."""
+    inside = [threading.Event(), threading.Event()]
+    release = [threading.Event(), threading.Event()]
+
+    def run(k: int) -> None:
+        def progress(found: int, queued: int) -> None:
+            inside[k].set()
+            assert release[k].wait(timeout=30)
+        solve(projection_problem(), settings=SolverSettings(progress_every=100), progress=progress)
+
+    threads = [threading.Thread(target=run, args=(k,)) for k in range(2)]
+    try:
+        for k, thread in enumerate(threads):
+            thread.start()
+            assert inside[k].wait(timeout=30)
+        release[0].set()
+        threads[0].join(timeout=30)
+        assert not threads[0].is_alive()
+        assert not gc.isenabled()
+    finally:
+        for event in release:
+            event.set()
+        for thread in threads:
+            thread.join(timeout=30)
+    assert gc.isenabled()
 
 
 def test_bad_outputs_rejected() -> None:
