@@ -20,8 +20,13 @@ import argparse
 import hashlib
 import json
 import time
+from collections.abc import Iterator
+from typing import TYPE_CHECKING
 
 from tests.benchmarks import BENCH_MAX_REGIONS, OUT_DIR, write_table
+
+if TYPE_CHECKING:
+    from services.explicit import SolverSettings
 
 FULL_PROBLEMS = (97, 61, 88, 28)
 QUICK_PROBLEMS = (1,)
@@ -62,20 +67,17 @@ def main(quick: bool = False, *, problems: tuple[int, ...] | None = None,
     best: dict[tuple[int, int], float] = {}
     regions: dict[tuple[int, int], int] = {}
     prints: dict[int, set[str]] = {i: set() for i in problems}
-    for _ in range(rounds):
-        for i in problems:
-            for processes in (1, 2):
-                settings = SolverSettings(max_regions=BENCH_MAX_REGIONS, time_limit=SOLVE_LIMIT,
-                                          processes=processes)
-                start = time.perf_counter()
-                law = solve(records[i - 1].problem, settings=settings)
-                seconds = time.perf_counter() - start
-                best[i, processes] = min(best.get((i, processes), float("inf")), seconds)
-                regions[i, processes] = law.n_regions
-                if processes == 2:
-                    prints[i].add(_fingerprint(law))
-                print(f"  mpqp1-{i:03d}, {processes} process(es): {law.n_regions} regions, {seconds:.2f} s",
-                      flush=True)
+    for i, settings in _each_solve(problems, rounds, SOLVE_LIMIT):
+        processes = settings.processes
+        start = time.perf_counter()
+        law = solve(records[i - 1].problem, settings=settings)
+        seconds = time.perf_counter() - start
+        best[i, processes] = min(best.get((i, processes), float("inf")), seconds)
+        regions[i, processes] = law.n_regions
+        if processes == 2:
+            prints[i].add(_fingerprint(law))
+        print(f"  mpqp1-{i:03d}, {processes} process(es): {law.n_regions} regions, {seconds:.2f} s",
+              flush=True)
     rows = []
     for i in problems:
         p = records[i - 1].problem
@@ -96,26 +98,33 @@ def main(quick: bool = False, *, problems: tuple[int, ...] | None = None,
     return {"summary": summary, "rows": rows}
 
 
-def _within_limit(records: list, problems: tuple[int, ...], rounds: int, limit: float, quick: bool) -> dict:
-    """The ``--limit`` run: the most regions each process count finds within ``limit`` seconds."""
-    from services.explicit import SolverSettings, TimeLimitExceeded, solve
+def _each_solve(problems: tuple[int, ...], rounds: int, limit: float) -> Iterator[tuple[int, SolverSettings]]:
+    """(problem, settings) of each solve of a run: per round, every problem with 1 then 2 processes."""
+    from services.explicit import SolverSettings
 
-    found: dict[tuple[int, int], int] = {}
-    finished: dict[tuple[int, int], bool] = {}
     for _ in range(rounds):
         for i in problems:
             for processes in (1, 2):
-                settings = SolverSettings(max_regions=BENCH_MAX_REGIONS, time_limit=limit,
-                                          processes=processes)
-                start = time.perf_counter()
-                try:
-                    regions, done = solve(records[i - 1].problem, settings=settings).n_regions, True
-                except TimeLimitExceeded as stopped:
-                    regions, done = stopped.regions_found, False
-                found[i, processes] = max(found.get((i, processes), 0), regions)
-                finished[i, processes] = finished.get((i, processes), False) or done
-                print(f"  mpqp1-{i:03d}, {processes} process(es): {regions} regions"
-                      f"{'' if done else ' when stopped'}, {time.perf_counter() - start:.2f} s", flush=True)
+                yield i, SolverSettings(max_regions=BENCH_MAX_REGIONS, time_limit=limit, processes=processes)
+
+
+def _within_limit(records: list, problems: tuple[int, ...], rounds: int, limit: float, quick: bool) -> dict:
+    """The ``--limit`` run: the most regions each process count finds within ``limit`` seconds."""
+    from services.explicit import TimeLimitExceeded, solve
+
+    found: dict[tuple[int, int], int] = {}
+    finished: dict[tuple[int, int], bool] = {}
+    for i, settings in _each_solve(problems, rounds, limit):
+        processes = settings.processes
+        start = time.perf_counter()
+        try:
+            regions, done = solve(records[i - 1].problem, settings=settings).n_regions, True
+        except TimeLimitExceeded as stopped:
+            regions, done = stopped.regions_found, False
+        found[i, processes] = max(found.get((i, processes), 0), regions)
+        finished[i, processes] = finished.get((i, processes), False) or done
+        print(f"  mpqp1-{i:03d}, {processes} process(es): {regions} regions"
+              f"{'' if done else ' when stopped'}, {time.perf_counter() - start:.2f} s", flush=True)
     rows = []
     for i in problems:
         p = records[i - 1].problem
