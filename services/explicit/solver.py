@@ -509,13 +509,17 @@ class _Explorer:
                     if built is not None and self._contains(built, s):
                         return built
         # The point solve (~10 µs compiled) and the look-up of its active set cost the same at any
-        # number of regions, while testing every region found so far grows with them (problems reach
-        # 10⁵ regions and more); that scan is the last resort, for about one crossing in 1400 (MPQP1 #28).
+        # number of regions, while testing every region found so far grows with them: ~15 ms a scan at
+        # 2·10⁵ regions (a cache miss a region), 12 s of MPQP1 #2's 45th to 90th second. So the scan
+        # comes last, after the point solves at points perturbed around s; a perturbed point where the
+        # QP is infeasible says nothing of s.
         for attempt in range(_PERTURB_TRIES):
             point = s if attempt == 0 else s + self.rng.uniform(-1, 1, s.size) * RADIUS_TOL * 10
             z, active = self._solve_at(point)
             if z is None:
-                return _INFEASIBLE
+                if attempt == 0:
+                    return _INFEASIBLE
+                continue
             if active is None:
                 active = self.algebra.identify(z, point)
             built = self.region_of_active.get(active)
@@ -525,12 +529,9 @@ class _Explorer:
                 return built
             if attempt == 0:
                 known = self._adjacent_containing(s, active, near)
-                known = known if known is not None else self._locate(s, loose=_NEAR_MISS_TOL)
-            else:
-                known = self._locate(s, tol=_NEAR_MISS_TOL)
-            if known is not None:
-                return known
-        return None
+                if known is not None:
+                    return known
+        return self._locate(s, loose=_NEAR_MISS_TOL)
 
     def _adjacent_containing(self, s: np.ndarray, active: tuple[int, ...], near: int | None) -> int | None:
         """Of the regions that most often hold s when the active set found at s gives a lower-dimensional
