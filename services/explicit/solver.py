@@ -372,8 +372,8 @@ class _Explorer:
         # With processes=2, each combinatorial neighbour guessed and not built yet: the (region, facet)
         # it lies across.
         self._guessed_at: dict[tuple[int, ...], tuple[int, int]] = {}
-        # With processes=2, the facet centres that :meth:`_starts` computed, by region and row, until the
-        # region's facets are crossed: the crossing from that centre needs the same point.
+        # With processes=2, the facet centres computed for the guesses sent to the prefetch, by region and
+        # row, until the region's facets are crossed: the crossing from that centre needs the same point.
         self._centres: dict[int, dict[int, np.ndarray]] = {}
         self.prefetch: RegionPrefetch | None = None  # a second process building those ahead
         self._helpers = helpers  # which stops the prefetch; with processes=2
@@ -919,9 +919,10 @@ def solve(
     if not selected or any(not 0 <= i < problem.nz for i in selected):
         raise InvalidProblemError(f"outputs must be indices in [0, {problem.nz}), got {list(selected)}")
     scaled, c, d = problem.scaled()
-    with _COLLECTOR.paused(), contextlib.ExitStack() as helpers:
-        explorer = _Explorer(scaled, settings, progress, helpers if settings.processes == 2 else None)
-        found = explorer.run()
+    with _COLLECTOR.paused():
+        with contextlib.ExitStack() as helpers:  # the prefetch ends with the exploration
+            explorer = _Explorer(scaled, settings, progress, helpers if settings.processes == 2 else None)
+            found = explorer.run()
         A_f, b_f = explorer.feasible_set()
         regions = _to_theta_units(found, explorer.rows, explorer.algebra, c, d)
     F_A, F_b = _rows_to_theta(A_f, b_f, c, d)

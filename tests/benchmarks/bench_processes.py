@@ -10,8 +10,9 @@ and the region counts of both (which may differ by regions whose Chebyshev radiu
 accuracy of ``RADIUS_TOL``). Needs two cores to mean anything. Writes ``out/bench/processes.{csv,md,json}``.
 
 With ``--limit``, for problems too large to finish, each solve stops at that many seconds, and the
-table gives the most regions each found within it (``regions_*``) and their ratio instead; a solve
-that finishes sooner counts its time as usual. No fingerprint is taken of a stopped solve.
+table gives instead the most regions each process count found within it (``regions_*``) and their
+ratio; a solve that finishes sooner gives its full count and is marked finished. No fingerprints are
+taken then. Writes ``out/bench/processes_limited.{csv,md,json}``.
 """
 
 from __future__ import annotations
