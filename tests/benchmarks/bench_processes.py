@@ -59,8 +59,7 @@ def main(quick: bool = False, *, problems: tuple[int, ...] | None = None,
 
     problems = problems or (QUICK_PROBLEMS if quick else FULL_PROBLEMS)
     rounds = rounds or (QUICK_ROUNDS if quick else FULL_ROUNDS)
-    if limit is not None and not limit > 0:
-        raise ValueError(f"--limit must be a positive number of seconds, got {limit}")
+    _check_limit(limit)
     records = load_mpqp1()
     solve(records[WARMUP_PROBLEM - 1].problem, settings=SolverSettings(processes=2))
     if limit is not None:
@@ -97,6 +96,11 @@ def main(quick: bool = False, *, problems: tuple[int, ...] | None = None,
     write_table("processes", COLUMNS, rows, [f"{k}: {v}" for k, v in summary.items()], out_dir)
     (out_dir / "processes.json").write_text(json.dumps({"summary": summary, "rows": rows}, indent=1))
     return {"summary": summary, "rows": rows}
+
+
+def _check_limit(limit: float | None) -> None:
+    if limit is not None and not limit > 0:
+        raise ValueError(f"--limit must be a positive number of seconds, got {limit}")
 
 
 def _each_solve(problems: tuple[int, ...], rounds: int, limit: float) -> Iterator[tuple[int, SolverSettings]]:
@@ -152,6 +156,10 @@ def _cli() -> None:
                         help="stop each solve after this many seconds and compare the regions found")
     args = parser.parse_args()
     problems = tuple(int(x) for x in args.problems.split(",")) if args.problems else None
+    try:
+        _check_limit(args.limit)
+    except ValueError as bad:  # a usage message, not a traceback
+        parser.error(str(bad))
     main(args.quick, problems=problems, rounds=args.rounds, limit=args.limit)
 
 
