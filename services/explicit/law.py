@@ -15,7 +15,7 @@ import numpy as np
 from ._settings import LAW_MERGE_TOL, MEMBERSHIP_TOL
 from .codegen import FeasibleSetTest, export_c, python_evaluator, python_source
 from .problem import MPQP
-from .region import CriticalRegion
+from .region import CriticalRegion, RegionTable
 from .tree import SearchTree, build_tree
 
 #: Version of the law file written by :meth:`ExplicitLaw.to_dict`.
@@ -82,9 +82,9 @@ def _merge(stacked: np.ndarray, projection: np.ndarray, tol: float) -> tuple[np.
     return law_of_region, representatives[:laws].copy()
 
 
-def count_hyperplanes(regions: Sequence[CriticalRegion]) -> int:
+def count_hyperplanes(regions: RegionTable) -> int:
     """Distinct hyperplanes among the facets of the regions (a shared facet counts once)."""
-    rows = np.vstack([np.hstack([r.A_r, r.b_r[:, None]]) for r in regions])
+    rows = np.hstack([regions.A_r, regions.b_r[:, None]])
     rows = rows / np.linalg.norm(rows[:, :-1], axis=1, keepdims=True)
     # A facet seen from its two sides appears with opposite signs; fix the sign of the first non-zero entry.
     lead = np.argmax(np.abs(rows[:, :-1]) > 1e-12, axis=1)
@@ -104,7 +104,7 @@ class ExplicitLaw:
     def __init__(
         self,
         problem: MPQP,
-        regions: list[CriticalRegion],
+        regions: RegionTable,
         outputs: tuple[int, ...],
         laws_K: np.ndarray,
         laws_k: np.ndarray,
@@ -132,10 +132,9 @@ class ExplicitLaw:
         an index over it, and its construction is timed separately (``tree_seconds``)."""
         if self._tree is None:
             started = time.perf_counter()
-            self._tree = build_tree(
-                [r.A_r for r in self.regions], [r.b_r for r in self.regions], self.law_of_region,
-                len(self.laws_K), centres=[r.center for r in self.regions],
-            )
+            region_A, region_b = self.regions.row_blocks()
+            self._tree = build_tree(region_A, region_b, self.law_of_region, len(self.laws_K),
+                                    centres=self.regions.centres)
             self.tree_seconds = time.perf_counter() - started
         return self._tree
 
@@ -143,16 +142,14 @@ class ExplicitLaw:
     def from_regions(
         cls,
         problem: MPQP,
-        regions: list[CriticalRegion],
+        regions: RegionTable,
         outputs: tuple[int, ...],
         A_F: np.ndarray,
         b_F: np.ndarray,
         seconds: float,
     ) -> ExplicitLaw:
         """Merge the applied laws of ``regions``; the search tree follows on first use."""
-        K = np.stack([r.K for r in regions])[:, list(outputs)]
-        k = np.stack([r.k for r in regions])[:, list(outputs)]
-        laws_K, laws_k, law_of_region = merge_laws(K, k)
+        laws_K, laws_k, law_of_region = merge_laws(regions.K[:, list(outputs)], regions.k[:, list(outputs)])
         return cls(problem, regions, outputs, laws_K, laws_k, law_of_region, A_F, b_F, None, seconds)
 
     # -- statistics ----------------------------------------------------------------------------
@@ -260,10 +257,11 @@ class ExplicitLaw:
         # matplotlib loads only here: a runtime that evaluates the law never pays for it at start-up.
         from .plot import plot_partition
 
+        region_A, region_b = self.regions.row_blocks()
         return plot_partition(
             path,
-            [r.A_r for r in self.regions],
-            [r.b_r for r in self.regions],
+            region_A,
+            region_b,
             self.law_of_region,
             self.laws_K,
             self.laws_k,
@@ -311,7 +309,7 @@ class ExplicitLaw:
             pd["A_theta"] if pd["A_theta"] else None, pd["b_theta"] if pd["A_theta"] else None,
         )
         n = problem.ntheta
-        regions = [
+        regions = RegionTable.of([
             CriticalRegion(
                 np.array(r["A"], dtype=float).reshape(-1, n), np.array(r["b"], dtype=float),
                 tuple(r["active_set"]), np.array(r["K"]), np.array(r["k"]),
@@ -320,7 +318,7 @@ class ExplicitLaw:
                 float(r["radius"]),
             )
             for r in data["regions"]
-        ]
+        ], n)
         law_of_region = np.array([r["law"] for r in data["regions"]], dtype=int)
         laws_K = np.array([law["K"] for law in data["laws"]], dtype=float)
         laws_k = np.array([law["k"] for law in data["laws"]], dtype=float)

@@ -42,7 +42,7 @@ from .law import ExplicitLaw
 from .online import PointSolver
 from .prefetch import NOT_BUILT, RegionPrefetch, facets_from_starts
 from .problem import MPQP
-from .region import CriticalRegion
+from .region import RegionTable
 
 #: Progress callback: (regions found, facets still queued).
 ProgressCallback = Callable[[int, int], None]
@@ -154,6 +154,52 @@ class _RowStore:
         A, b, ends = self.view()
         found = _first_containing(A, b, ends, s, tol, tol if loose is None else loose)
         return None if found < 0 else int(found)
+
+
+class _LawStore:
+    """The active set, optimiser z = K s + k, multipliers λ = L s + l, centre and radius of every region
+    found so far, stacked as each region is built (geometric growth, as :class:`_RowStore`): gathering
+    them from the regions' own arrays after the exploration cost ~9 µs a region, a cache miss for each
+    array (0.76 s of MPQP1 #28's 81 480 regions), where appending them while they are hot costs ~2 µs."""
+
+    def __init__(self, nz: int, ntheta: int) -> None:
+        self.active_sets: list[tuple[int, ...]] = []
+        self._K = np.empty((64, nz, ntheta))
+        self._k = np.empty((64, nz))
+        self._centres = np.empty((64, ntheta))
+        self._radii = np.empty(64)
+        self._L = np.empty((64, ntheta))
+        self._l = np.empty(64)
+        self._multipliers = 0
+
+    def append(self, law: ActiveSetLaw, centre: np.ndarray, radius: float) -> None:
+        regions = len(self.active_sets)
+        if regions == self._radii.size:
+            capacity = 2 * regions
+            self._K = _grown(self._K, capacity, regions)
+            self._k = _grown(self._k, capacity, regions)
+            self._centres = _grown(self._centres, capacity, regions)
+            self._radii = _grown(self._radii, capacity, regions)
+        start = self._multipliers
+        end = start + len(law.active)
+        if end > self._l.size:
+            capacity = max(2 * self._l.size, end)
+            self._L = _grown(self._L, capacity, start)
+            self._l = _grown(self._l, capacity, start)
+        self._K[regions] = law.K
+        self._k[regions] = law.k
+        self._centres[regions] = centre
+        self._radii[regions] = radius
+        self._L[start:end] = law.L
+        self._l[start:end] = law.l
+        self._multipliers = end
+        self.active_sets.append(law.active)
+
+    def view(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(K, k, L, l, centres, radii) of the regions appended so far."""
+        regions, multipliers = len(self.active_sets), self._multipliers
+        return (self._K[:regions], self._k[:regions], self._L[:multipliers], self._l[:multipliers],
+                self._centres[:regions], self._radii[:regions])
 
 
 def _grown(buffer: np.ndarray, capacity: int, used: int) -> np.ndarray:
@@ -362,6 +408,7 @@ class _Explorer:
         self.boundary: list[tuple[np.ndarray, float]] = []
         self.started = time.perf_counter()
         self.rows = _RowStore(problem.ntheta)
+        self.laws = _LawStore(problem.nz, problem.ntheta)
         self.region_of_active: dict[tuple[int, ...], int] = {}
         self.regions_of_law: dict[bytes, list[int]] = {}
         self.rng = np.random.default_rng(0)
@@ -421,6 +468,7 @@ class _Explorer:
                 return other
         kinds, indices = _row_origins(law, rows)
         offset = self.rows.append(A, b, facet_points)
+        self.laws.append(law, center, radius)
         self.regions.append(_Region(law, A, b, kinds, indices, center, radius, facet_points, offset))
         number = len(self.regions) - 1
         self.region_of_active[active] = number
@@ -723,7 +771,8 @@ class _Explorer:
         """Start (or restart) the exploration from a point; False when s is infeasible."""
         return self._region_at(s, None) not in (None, _INFEASIBLE)
 
-    def run(self) -> list[_Region]:
+    def run(self) -> None:
+        """Explore the partition from a feasible start, then from points no region covers yet."""
         start = self._initial_point()
         if not self._seed(start):
             for _ in range(_PERTURB_TRIES * 4):
@@ -738,7 +787,6 @@ class _Explorer:
         self._cover()
         if self.progress is not None:
             self.progress(len(self.regions), 0)
-        return self.regions
 
     def _drain(self) -> None:
         while self.queue:
@@ -922,9 +970,9 @@ def solve(
     with _COLLECTOR.paused():
         with contextlib.ExitStack() as helpers:  # the prefetch ends with the exploration
             explorer = _Explorer(scaled, settings, progress, helpers if settings.processes == 2 else None)
-            found = explorer.run()
+            explorer.run()
         A_f, b_f = explorer.feasible_set()
-        regions = _to_theta_units(found, explorer.rows, explorer.algebra, c, d)
+        regions = _to_theta_units(explorer.rows, explorer.laws, explorer.algebra, c, d)
     F_A, F_b = _rows_to_theta(A_f, b_f, c, d)
     return ExplicitLaw.from_regions(problem, regions, selected, F_A, F_b,
                                     seconds=time.perf_counter() - explorer.started)
@@ -973,15 +1021,13 @@ def _rows_to_theta(
 
 
 def _to_theta_units(
-    found: list[_Region], rows: _RowStore, algebra: ActiveSetAlgebra, c: np.ndarray, d: np.ndarray
-) -> list[CriticalRegion]:
-    """The regions found in scaled s = (θ − c)/d (their rows stacked in ``rows``), with their laws and
-    value functions rewritten in θ; batched over the regions, since numpy's calls on each region's
-    small matrices cost ~10x their arithmetic (MPQP1 #28, 81 473 regions: ~2 s one region at a time)."""
-    nz, ntheta = found[0].law.K.shape
-    # One concatenation of the regions' small arrays costs a third of np.stack's per-array wrapping.
-    K_s = np.concatenate([r.law.K for r in found]).reshape(-1, nz, ntheta)
-    k_s = np.concatenate([r.law.k for r in found]).reshape(-1, nz)
+    rows: _RowStore, laws: _LawStore, algebra: ActiveSetAlgebra, c: np.ndarray, d: np.ndarray
+) -> RegionTable:
+    """The regions found in scaled s = (θ − c)/d (their rows in ``rows``, their laws in ``laws``), with
+    their rows, laws and value functions rewritten in θ, batched over the regions. The rows are
+    rewritten in place: the exploration that stored them has ended, and a copy of 10⁶ rows costs
+    more in page faults than in arithmetic."""
+    K_s, k_s, L_s, l_s, centres_s, radii = laws.view()
     Q_s, q_s, c_s = algebra.value_functions(K_s, k_s)
     K = K_s / d
     k = k_s - K @ c
@@ -989,20 +1035,10 @@ def _to_theta_units(
     Q_v = Q_s * np.outer(1.0 / d, 1.0 / d)
     q_v = q_s / d - Q_v @ c
     c_v = c_s - q_s @ (c / d) + 0.5 * ((c / d) @ Q_s) @ (c / d)
-    A_s, b_s, ends = rows.view()
-    A_t, b_t = _rows_to_theta(A_s, b_s, c, d)
-    L = np.concatenate([r.law.L for r in found]) / d
-    l = np.concatenate([r.law.l for r in found]) - L @ c
-    centres = c + d * np.array([r.center for r in found])
-    # Each region's rows and multipliers are slices of the stacked arrays.
-    starts = np.r_[0, ends[:-1]].tolist()
-    row_ends = ends.tolist()
-    regions = []
-    multipliers = 0
-    for i, r in enumerate(found):
-        active = r.law.active
-        at, multipliers = multipliers, multipliers + len(active)
-        row, end = starts[i], row_ends[i]
-        regions.append(CriticalRegion(A_t[row:end], b_t[row:end], active, K[i], k[i], L[at:multipliers],
-                                      l[at:multipliers], Q_v[i], q_v[i], float(c_v[i]), centres[i], r.radius))
-    return regions
+    A, b, ends = rows.view()
+    A /= d
+    b += A @ c
+    L = L_s / d
+    l = l_s - L @ c
+    return RegionTable(A, b, ends.copy(), list(laws.active_sets), K, k, L, l, Q_v, q_v, c_v,
+                       c + d * centres_s, radii.copy())
