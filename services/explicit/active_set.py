@@ -83,13 +83,7 @@ class ActiveSetAlgebra:
     def value_functions(self, K: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(Q_v, q_v, c_v) of J*(θ) = ½ θᵀ Q_v θ + q_vᵀ θ + c_v on the regions of the laws z = K_r θ + k_r,
         stacked: K (R, nz, nθ), k (R, nz) → Q_v (R, nθ, nθ), q_v (R, nθ), c_v (R,)."""
-        p = self.problem
-        K_T = K.transpose(0, 2, 1)
-        HK = p.H @ K
-        Q_v = K_T @ (HK + p.F) + p.F.T @ K
-        q_v = np.einsum("rji,rj->ri", HK, k) + K_T @ p.f + k @ p.F
-        c_v = np.einsum("rj,rj->r", k, 0.5 * k @ p.H + p.f)
-        return 0.5 * (Q_v + Q_v.transpose(0, 2, 1)), q_v, c_v
+        return _value_functions(kernel_array(K), kernel_array(k), self._H, self._F, self._f)
 
     def identify(self, z: np.ndarray, theta: np.ndarray) -> tuple[int, ...]:
         """A linearly independent optimal active set at θ from an (accurate) optimiser z.
@@ -249,3 +243,43 @@ def _independent_rows(A, idx, tol):
             return True
     singular = np.linalg.svd(A[idx], full_matrices=False)[1]
     return singular[-1] > tol * max(singular[0], 1.0)
+
+
+@numba.njit(cache=True)
+def _value_functions(K, k, H, F, f):
+    """Kernel of :meth:`ActiveSetAlgebra.value_functions`: with z = K θ + k in ½ zᵀH z + fᵀz + zᵀF θ,
+    Q_v = Kᵀ H K + Kᵀ F + Fᵀ K, q_v = Kᵀ H k + Kᵀ f + Fᵀ k and c_v = ½ kᵀ H k + fᵀ k. One loop over the
+    regions, where numpy's batched products of 5 × 8 matrices cost ~3 µs a region (MPQP1 #28: 0.22 s)."""
+    R, nz, nt = K.shape
+    Q_v = np.empty((R, nt, nt))
+    q_v = np.empty((R, nt))
+    c_v = np.empty(R)
+    HK = np.empty((nz, nt))
+    Hk = np.empty(nz)
+    for r in range(R):
+        for i in range(nz):
+            for t in range(nt):
+                acc = 0.0
+                for j in range(nz):
+                    acc += H[i, j] * K[r, j, t]
+                HK[i, t] = acc
+            acc = 0.0
+            for j in range(nz):
+                acc += H[i, j] * k[r, j]
+            Hk[i] = acc
+        for a in range(nt):
+            for b in range(a, nt):
+                acc = 0.0
+                for i in range(nz):
+                    acc += K[r, i, a] * (HK[i, b] + F[i, b]) + F[i, a] * K[r, i, b]
+                Q_v[r, a, b] = acc
+                Q_v[r, b, a] = acc
+            acc = 0.0
+            for i in range(nz):
+                acc += K[r, i, a] * (Hk[i] + f[i]) + F[i, a] * k[r, i]
+            q_v[r, a] = acc
+        acc = 0.0
+        for i in range(nz):
+            acc += k[r, i] * (0.5 * Hk[i] + f[i])
+        c_v[r] = acc
+    return Q_v, q_v, c_v

@@ -166,6 +166,16 @@ def test_law_equals_piqp_at_random_parameters(case):
                         f"residual law {kkt_law:.1e}, piqp {kkt_ref:.1e})\n{_describe(problem)}")
     # The centre of every region is feasible, so at least the centres were compared.
     assert compared >= min(len(centres), 20)
+    # Each region's value function, at its centre, is the optimal value of piqp's solution there.
+    for region in law.regions[:20]:
+        reference = solve_qp(problem, region.center, ORACLE)
+        theta = region.center
+        value = 0.5 * theta @ region.Q_v @ theta + region.q_v @ theta + region.c_v
+        expected = problem.objective(reference, theta)
+        scale = max(1.0, abs(expected))
+        assert abs(value - expected) <= REL_TOL * scale, (
+            f"{kinds}: value function {value} vs piqp's objective {expected} at θ={theta}\n"
+            f"{_describe(problem)}")
 
 
 @given(mpqps())
