@@ -172,7 +172,8 @@ class _LawStore:
         self._l = np.empty(64)
         self._multipliers = 0
 
-    def append(self, law: ActiveSetLaw, centre: np.ndarray, radius: float) -> None:
+    def append(self, law: ActiveSetLaw, centre: np.ndarray, radius: float) -> int:
+        """Append a region's law, centre and radius; the offset of its multipliers' rows."""
         regions = len(self.active_sets)
         if regions == self._radii.size:
             capacity = 2 * regions
@@ -194,6 +195,11 @@ class _LawStore:
         self._l[start:end] = law.l
         self._multipliers = end
         self.active_sets.append(law.active)
+        return start
+
+    def multipliers(self, offset: int, count: int) -> tuple[np.ndarray, np.ndarray]:
+        """(L, l) of the ``count`` multipliers from ``offset`` (views, valid until the next append)."""
+        return self._L[offset:offset + count], self._l[offset:offset + count]
 
     def view(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(K, k, L, l, centres, radii) of the regions appended so far."""
@@ -376,7 +382,10 @@ def _row_origins_of(active: np.ndarray, m: int, rows: np.ndarray) -> tuple[np.nd
 
 @dataclass
 class _Region:
-    law: ActiveSetLaw
+    # Not the law itself: its buffer holds every row of the region before the redundant ones go (~4 KB,
+    # ~1 GB over MPQP1 #2's 313 512 regions), and the optimiser and multipliers are in the law store.
+    active: tuple[int, ...]
+    multipliers: int  # offset of its multipliers' rows in the explorer's law store
     A: np.ndarray  # irredundant, unit-norm rows (scaled units)
     b: np.ndarray
     # Per row, as lists (each crossing reads one entry): 0 primal row, 1 dual row, 2 parameter-set row;
@@ -468,8 +477,9 @@ class _Explorer:
                 return other
         kinds, indices = _row_origins(law, rows)
         offset = self.rows.append(A, b, facet_points)
-        self.laws.append(law, center, radius)
-        self.regions.append(_Region(law, A, b, kinds, indices, center, radius, facet_points, offset))
+        multipliers = self.laws.append(law, center, radius)
+        self.regions.append(_Region(active, multipliers, A, b, kinds, indices, center, radius, facet_points,
+                                    offset))
         number = len(self.regions) - 1
         self.region_of_active[active] = number
         self.regions_of_law.setdefault(key, []).append(number)
@@ -521,7 +531,7 @@ class _Explorer:
         found, with every guess noted and not built by then. A constraint entering a full active set
         (|𝒜| = n_z) fails LICQ: the neighbour there is an exchange, found by a point solve."""
         region = self.regions[number]
-        active = region.law.active
+        active = region.active
         full = len(active) == self.problem.nz
         for row, (kind, index) in enumerate(zip(region.kinds, region.indices, strict=True)):
             if kind == 2 or (kind == 0 and full):
@@ -630,7 +640,7 @@ class _Explorer:
         order, are those of crossing each facet in turn.
         """
         region = self.regions[number]
-        active = region.law.active  # ascending, as every active set here
+        active = region.active  # ascending, as every active set here
         rows: list[int] = []
         guesses: list[tuple[int, ...]] = []
         for row in self.rows.uncrossed(region.offset, region.b.size):
@@ -652,7 +662,7 @@ class _Explorer:
             if neighbour >= 0:
                 if exchange is not None:  # else the way back is marked already
                     self._skip_way_back(neighbour, number, row)
-                if self.regions[neighbour].law.active != guess:
+                if self.regions[neighbour].active != guess:
                     self._build_sliver(guess, region.points[row],
                                        independent=region.kinds[row] == 1)
             else:
@@ -675,7 +685,7 @@ class _Explorer:
         of 198 681) are exchanges into a full active set (|𝒜| = n_z, so 𝒜 ∪ {i} fails LICQ); of #62,
         23 512 are exchanges into smaller ones, 12 895 of them where a_i is a combination of 𝒜's rows."""
         region = self.regions[number]
-        active = region.law.active
+        active = region.active
         known = [self.region_of_active.get(guess, -1) for guess in guesses]
         exchanges: list[tuple[int, ...] | None] = [None] * len(rows)
         entering = [q for q, k in enumerate(known) if k < 0 and region.kinds[rows[q]] == 0]
@@ -684,7 +694,8 @@ class _Explorer:
             leaving = _leaving_rows(self.dual_qp.gram, np.array(active, dtype=np.int64),
                                     np.array([rows[q] for q in entering], dtype=np.int64),
                                     np.array([region.indices[rows[q]] for q in entering], dtype=np.int64),
-                                    region.law.L, region.law.l, points, EXCHANGE_COEFFICIENT)
+                                    *self.laws.multipliers(region.multipliers, len(active)), points,
+                                    EXCHANGE_COEFFICIENT)
             for q, j in zip(entering, leaving.tolist(), strict=True):
                 if j >= 0:
                     exchanges[q] = _with(_without(active, active.index(j)), region.indices[rows[q]])
@@ -730,7 +741,7 @@ class _Explorer:
                 return
             if self._contains(neighbour, point, tol=_TOUCH_TOL):
                 self._skip_way_back(neighbour, number, row)
-                if self.regions[neighbour].law.active != guess:
+                if self.regions[neighbour].active != guess:
                     self._build_sliver(guess, point, independent=kind == 1)
                 return
         # The neighbour found at the smallest step still does not reach the facet: a sliver thinner
