@@ -335,6 +335,13 @@ def _mark_way_back(A, b, ends, points, crossed, neighbour, number, row, tol):
             crossed[r] = True
 
 
+@numba.njit(cache=True)
+def _mark_ways_back(A, b, ends, points, crossed, neighbours, number, rows, tol):
+    """:func:`_mark_way_back` for each pair (``neighbours[q]``, ``rows[q]``): one call per region."""
+    for q in range(rows.size):
+        _mark_way_back(A, b, ends, points, crossed, neighbours[q], number, rows[q], tol)
+
+
 def _with(active: tuple[int, ...], i: int) -> tuple[int, ...]:
     """The ascending active set with constraint i added."""
     at = bisect.bisect_left(active, i)
@@ -637,7 +644,9 @@ class _Explorer:
         (:meth:`_across_to_known`), since each one alone cost more in calls than in arithmetic. A
         crossing that builds a region can make a later facet's neighbour known, so after one the later
         facets whose answer could change are tested again, one by one: the regions found, and their
-        order, are those of crossing each facet in turn.
+        order, are those of crossing each facet in turn. The facets of neighbours that lead back here
+        are marked after the last crossing, in one call: marks are read only when a region's own
+        crossings begin, and this region's began already.
         """
         region = self.regions[number]
         active = region.active  # ascending, as every active set here
@@ -653,6 +662,7 @@ class _Explorer:
             else:  # an active one leaves
                 guesses.append(_without(active, active.index(index)))
         known_before = len(self.region_of_active)
+        way_back: tuple[list[int], list[int]] = ([], [])  # (neighbour, row) of each exchange found
         answers = zip(rows, guesses, *self._across_to_known(number, rows, guesses), strict=True)
         for row, guess, neighbour, tested, exchange in answers:
             if (tested < 0 or exchange is not None) and len(self.region_of_active) != known_before and (
@@ -661,12 +671,16 @@ class _Explorer:
                 (neighbour,), (tested,), (exchange,) = self._across_to_known(number, [row], [guess])
             if neighbour >= 0:
                 if exchange is not None:  # else the way back is marked already
-                    self._skip_way_back(neighbour, number, row)
+                    way_back[0].append(neighbour)
+                    way_back[1].append(row)
                 if self.regions[neighbour].active != guess:
                     self._build_sliver(guess, region.points[row],
                                        independent=region.kinds[row] == 1)
             else:
                 self._cross_from_centre(number, row, guess)
+        if way_back[0]:
+            _mark_ways_back(*self.rows.buffers(), np.array(way_back[0], dtype=np.int64), number,
+                            np.array(way_back[1], dtype=np.int64), _TOUCH_TOL)
         self._centres.pop(number, None)
 
     def _across_to_known(
