@@ -590,13 +590,21 @@ def _chebyshev_from(A, b, start):
 def solve_dense(M: np.ndarray, r: np.ndarray) -> tuple[bool, np.ndarray]:
     """M x = r by Gaussian elimination with partial pivoting; False when a pivot is negligible."""
     x = r.copy()
-    return _solve_in_place(M.copy(), x), x
+    return _solve_in_place(M.copy(), x.reshape(x.size, 1)), x
 
 
 @numba.njit(cache=True)
-def _solve_in_place(M, x):
-    """:func:`solve_dense` overwriting M (with its elimination) and x (from r to the solution)."""
-    n = x.size
+def solve_columns(M: np.ndarray, R: np.ndarray) -> tuple[bool, np.ndarray]:
+    """M X = R for every column of R, with one elimination of M: each column gets the numbers that
+    :func:`solve_dense` gives it alone."""
+    X = R.copy()
+    return _solve_in_place(M.copy(), X), X
+
+
+@numba.njit(cache=True)
+def _solve_in_place(M, X):
+    """:func:`solve_columns` overwriting M (with its elimination) and X (from R to the solution)."""
+    n, columns = X.shape
     big = 0.0
     for i in range(n):
         for k in range(n):
@@ -611,18 +619,21 @@ def _solve_in_place(M, x):
         if p != c:
             for k in range(n):
                 M[c, k], M[p, k] = M[p, k], M[c, k]
-            x[c], x[p] = x[p], x[c]
+            for j in range(columns):
+                X[c, j], X[p, j] = X[p, j], X[c, j]
         for i in range(c + 1, n):
             f = M[i, c] / M[c, c]
             if f != 0.0:
                 for k in range(c, n):
                     M[i, k] -= f * M[c, k]
-                x[i] -= f * x[c]
-    for c in range(n - 1, -1, -1):
-        acc = x[c]
-        for k in range(c + 1, n):
-            acc -= M[c, k] * x[k]
-        x[c] = acc / M[c, c]
+                for j in range(columns):
+                    X[i, j] -= f * X[c, j]
+    for j in range(columns):
+        for c in range(n - 1, -1, -1):
+            acc = X[c, j]
+            for k in range(c + 1, n):
+                acc -= M[c, k] * X[k, j]
+            X[c, j] = acc / M[c, c]
     return True
 
 
@@ -671,7 +682,7 @@ def _newton_centre(A, beta, on, y, iterations):
             K[n, n] = 0.0
             rhs[n] = 0.0
         solution[:] = rhs
-        if not _solve_in_place(K, solution):
+        if not _solve_in_place(K, solution.reshape(size, 1)):
             return y
         decrease = 0.0
         reach = 1.0

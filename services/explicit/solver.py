@@ -242,42 +242,37 @@ def _first_containing(A: np.ndarray, b: np.ndarray, ends: np.ndarray, s: np.ndar
 
 
 @numba.njit(cache=True)
-def _leaving_row(G, active, entering, L, l, theta, coefficient_tol):
-    """The row j of the active set 𝒜 that leaves when row i = ``entering`` becomes active at θ, or −1 when
-    none can. With G = A H⁻¹ Aᵀ, adding row i with multiplier μ ≥ 0 keeps z on the rows of 𝒜 when
+def _leaving_rows(G, active, rows, entering, L, l, points, coefficient_tol):
+    """For each facet ``rows[q]`` of a region, whose constraint i = ``entering[q]`` becomes active at the
+    facet's point θ = ``points[rows[q]]``: the row j of the active set 𝒜 that leaves, or −1 when none
+    can. With G = A H⁻¹ Aᵀ, adding row i with multiplier μ ≥ 0 keeps z on the rows of 𝒜 when
     λ'_𝒜 = λ_𝒜(θ) − μ c, c = G_𝒜𝒜⁻¹ G_𝒜i (for a full 𝒜 simply a_i = Σ_k c_k a_k), so the first
     multiplier to reach zero as μ grows is j = argmin over c_k > ``coefficient_tol`` of λ_k(θ) / c_k,
-    with λ(θ) = L θ + l: the ratio test of an active-set exchange."""
+    with λ(θ) = L θ + l: the ratio test of an active-set exchange. One elimination of G_𝒜𝒜 serves all
+    the facets of the region."""
     n = active.size
+    leaving = np.full(rows.size, -1, np.int64)
     M = np.empty((n, n))
-    rhs = np.empty(n)
+    rhs = np.empty((n, rows.size))
     for r in range(n):
-        rhs[r] = G[active[r], entering]
         for k in range(n):
             M[r, k] = G[active[r], active[k]]
-    solved, c = polytope.solve_dense(M, rhs)
+        for q in range(rows.size):
+            rhs[r, q] = G[active[r], entering[q]]
+    solved, c = polytope.solve_columns(M, rhs)
     if not solved:
-        return -1
-    best = np.inf
-    leaving = -1
-    for k in range(n):
-        if c[k] > coefficient_tol:
-            lam = l[k]
-            for t in range(theta.size):
-                lam += L[k, t] * theta[t]
-            if lam / c[k] < best:
-                best = lam / c[k]
-                leaving = active[k]
-    return leaving
-
-
-@numba.njit(cache=True)
-def _leaving_rows(G, active, rows, entering, L, l, points, coefficient_tol):
-    """:func:`_leaving_row` for each facet ``rows[q]`` of a region, whose constraint ``entering[q]``
-    enters at the facet's point ``points[rows[q]]``: one call per region instead of one per facet."""
-    leaving = np.empty(rows.size, np.int64)
+        return leaving
     for q in range(rows.size):
-        leaving[q] = _leaving_row(G, active, entering[q], L, l, points[rows[q]], coefficient_tol)
+        theta = points[rows[q]]
+        best = np.inf
+        for k in range(n):
+            if c[k, q] > coefficient_tol:
+                lam = l[k]
+                for t in range(theta.size):
+                    lam += L[k, t] * theta[t]
+                if lam / c[k, q] < best:
+                    best = lam / c[k, q]
+                    leaving[q] = active[k]
     return leaving
 
 
@@ -695,7 +690,7 @@ class _Explorer:
         exchange, finds another region.
 
         The neighbour is the guess or, when constraint i enters and 𝒜 ∪ {i} is not known, the exchange
-        𝒜 ∪ {i} ∖ {j} that :func:`_leaving_row` predicts. About half the crossings of MPQP1 #37 (97 541
+        𝒜 ∪ {i} ∖ {j} that :func:`_leaving_rows` predicts. About half the crossings of MPQP1 #37 (97 541
         of 198 681) are exchanges into a full active set (|𝒜| = n_z, so 𝒜 ∪ {i} fails LICQ); of #62,
         23 512 are exchanges into smaller ones, 12 895 of them where a_i is a combination of 𝒜's rows."""
         region = self.regions[number]

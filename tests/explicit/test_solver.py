@@ -22,7 +22,7 @@ from services.explicit import (
     solve,
 )
 from services.explicit._settings import EXCHANGE_COEFFICIENT
-from services.explicit.solver import _leaving_row
+from services.explicit.solver import _leaving_rows
 from tests.explicit.oracle import kkt_residual
 
 
@@ -477,15 +477,17 @@ def test_compiled_certificate_check_matches_the_farkas_bound(nz: int, m: int, nt
                 assert test.proves_infeasible(w, theta) == (bound > FEASIBILITY_TOL)
 
 
-@given(st.integers(1, 4), st.integers(0, 2**32 - 1))
+@given(st.integers(1, 4), st.integers(1, 3), st.integers(0, 2**32 - 1))
 @settings(max_examples=80, deadline=None)
-def test_the_predicted_exchange_is_the_one_optimal_active_set_across_the_facet(nz: int, seed: int) -> None:
-    """Row i enters a full active set 𝒜 (|𝒜| = n_z) at a point z* where it is just active with a zero
-    multiplier. Tightened by t, the QP's optimum has active set 𝒜 ∪ {i} ∖ {j}: of the n_z candidates,
-    solved exactly by their KKT systems, the one whose z is feasible and multipliers non-negative must
-    be the j that the ratio test of ``_leaving_row`` predicts."""
+def test_the_predicted_exchange_is_the_one_optimal_active_set_across_the_facet(
+        nz: int, facets: int, seed: int) -> None:
+    """Each of ``facets`` rows i enters a full active set 𝒜 (|𝒜| = n_z) at a point z* where it is just
+    active with a zero multiplier. With row i alone added and tightened by t, the QP's optimum has
+    active set 𝒜 ∪ {i} ∖ {j}: of the n_z candidates, solved exactly by their KKT systems, the one whose
+    z is feasible and multipliers non-negative must be the j that the ratio test of ``_leaving_rows``
+    predicts for row i, all the rows being predicted in one call."""
     rng = np.random.default_rng(seed)
-    rows = rng.normal(size=(nz + 1, nz))
+    rows = rng.normal(size=(nz + facets, nz))
     assume(np.linalg.cond(rows[:nz]) < 1e3)
     root = rng.normal(size=(nz, nz))
     H = root @ root.T + nz * np.eye(nz)
@@ -493,18 +495,21 @@ def test_the_predicted_exchange_is_the_one_optimal_active_set_across_the_facet(n
     multipliers = rng.uniform(0.5, 2.0, nz)
     f = -H @ z_star - rows[:nz].T @ multipliers
     gram = rows @ np.linalg.solve(H, rows.T)
-    leaving = _leaving_row(gram, np.arange(nz, dtype=np.int64), nz, np.zeros((nz, 1)), multipliers,
-                           np.zeros(1), EXCHANGE_COEFFICIENT)
-    bounds = rows @ z_star - np.r_[np.zeros(nz), 1e-6]
-    optimal = []
-    for k in range(nz):
-        working = [r for r in range(nz + 1) if r != k]
-        kkt = np.block([[H, rows[working].T], [rows[working], np.zeros((nz, nz))]])
-        solution = np.linalg.solve(kkt, np.r_[-f, bounds[working]])
-        z, duals = solution[:nz], solution[nz:]
-        if np.all(rows @ z <= bounds + 1e-9) and np.all(duals >= -1e-9):
-            optimal.append(k)
-    assert optimal == ([leaving] if leaving >= 0 else []), (optimal, leaving)
+    leaving = _leaving_rows(gram, np.arange(nz, dtype=np.int64), np.arange(facets, dtype=np.int64),
+                            np.arange(nz, nz + facets, dtype=np.int64), np.zeros((nz, 1)), multipliers,
+                            np.zeros((facets, 1)), EXCHANGE_COEFFICIENT)
+    for q in range(facets):
+        system = rows[list(range(nz)) + [nz + q]]
+        bounds = system @ z_star - np.r_[np.zeros(nz), 1e-6]
+        optimal = []
+        for k in range(nz):
+            working = [r for r in range(nz + 1) if r != k]
+            kkt = np.block([[H, system[working].T], [system[working], np.zeros((nz, nz))]])
+            solution = np.linalg.solve(kkt, np.r_[-f, bounds[working]])
+            z, duals = solution[:nz], solution[nz:]
+            if np.all(system @ z <= bounds + 1e-9) and np.all(duals >= -1e-9):
+                optimal.append(k)
+        assert optimal == ([leaving[q]] if leaving[q] >= 0 else []), (q, optimal, leaving)
 
 
 @given(st.integers(1, 40), st.integers(1, 6), st.integers(0, 2**32 - 1), st.booleans())
