@@ -35,6 +35,7 @@ from ._settings import (
     RADIUS_TOL,
     SolverSettings,
 )
+from .active_index import WORD_BITS, ActiveSetIndex, lookup, mask_of, words_for
 from .active_set import ActiveSetAlgebra, ActiveSetLaw
 from .dual_qp import INFEASIBLE, OPTIMAL, DualActiveSetQP, DualResult
 from .errors import InfeasibleProblemError, InvalidProblemError, RegionLimitExceeded, TimeLimitExceeded
@@ -53,7 +54,7 @@ _STEPS = (FACET_STEP, FACET_STEP / 10, FACET_STEP / 100, FACET_STEP / 1000)
 _STEP_COLUMN = np.array(_STEPS)[:, None]
 #: A neighbour "touches" the facet when the facet point violates none of its rows by more than this.
 _TOUCH_TOL = 1e-8
-#: Steps across a facet from the facet's own point into a known neighbour (``_Explorer._across_to_known``):
+#: Steps across a facet from the facet's own point into a known neighbour (:func:`_plan_crossings`):
 #: a neighbour thinner there than the first step is still entered by the next, as from the centre. Not
 #: the last, MEMBERSHIP_TOL long: a region across another facet that passes within it of the facet's
 #: point would hold that step too, and the facet's point, unlike its centre, can lie that near one.
@@ -102,19 +103,24 @@ class _RowStore:
     """The rows of every region found so far, region after region, in buffers that grow geometrically
     (amortised O(1) append); region r's rows end (exclusive) at ``ends[r]``. With each row, a point
     of its facet and whether the facet's crossing is settled already (it leads back into a known
-    region), which the compiled kernels read and set for a region's facets at once."""
+    region), and the row's origin (:func:`_row_origins`), which the compiled kernels read and set for a
+    region's facets at once."""
 
     def __init__(self, ntheta: int) -> None:
         self._A = np.empty((256, ntheta))
         self._b = np.empty(256)
         self._points = np.empty((256, ntheta))
         self._crossed = np.empty(256, dtype=np.bool_)
+        self._kinds = np.empty(256, dtype=np.int64)
+        self._indices = np.empty(256, dtype=np.int64)
         self._ends = np.empty(64, dtype=np.int64)
         self._size = 0
         self._regions = 0
 
-    def append(self, A: np.ndarray, b: np.ndarray, points: np.ndarray) -> int:
-        """Append a region's rows, facet points (its crossings unsettled); its first row's offset."""
+    def append(self, A: np.ndarray, b: np.ndarray, points: np.ndarray, kinds: np.ndarray,
+               indices: np.ndarray) -> int:
+        """Append a region's rows, facet points (its crossings unsettled) and the rows' origins; its first
+        row's offset."""
         offset = self._size
         end = offset + b.size
         if end > self._b.size:
@@ -123,12 +129,16 @@ class _RowStore:
             self._b = _grown(self._b, capacity, offset)
             self._points = _grown(self._points, capacity, offset)
             self._crossed = _grown(self._crossed, capacity, offset)
+            self._kinds = _grown(self._kinds, capacity, offset)
+            self._indices = _grown(self._indices, capacity, offset)
         if self._regions == self._ends.size:
             self._ends = _grown(self._ends, 2 * self._ends.size, self._regions)
         self._A[self._size:end] = A
         self._b[self._size:end] = b
         self._points[self._size:end] = points
         self._crossed[self._size:end] = False
+        self._kinds[self._size:end] = kinds
+        self._indices[self._size:end] = indices
         self._ends[self._regions] = end
         self._size = end
         self._regions += 1
@@ -142,11 +152,9 @@ class _RowStore:
         appended (slicing them to :meth:`view`'s sizes costs more than such a kernel's arithmetic)."""
         return self._A, self._b, self._ends, self._points, self._crossed
 
-    def uncrossed(self, offset: int, size: int) -> list[int]:
-        """Of the region whose rows are ``offset`` to ``offset + size`` of the store, the rows whose
-        crossing is not settled yet."""
-        flags = self._crossed[offset:offset + size].tolist()
-        return [row for row, crossed in enumerate(flags) if not crossed]
+    def origins(self) -> tuple[np.ndarray, np.ndarray]:
+        """(kinds, indices) of every row, whole, as :meth:`buffers`."""
+        return self._kinds, self._indices
 
     def first_containing(self, s: np.ndarray, tol: float, loose: float | None = None) -> int | None:
         """The first region (in the order found) whose rows s violates by at most ``tol``; else, given
@@ -162,8 +170,9 @@ class _LawStore:
     them from the regions' own arrays after the exploration cost ~9 µs a region, a cache miss for each
     array (0.76 s of MPQP1 #28's 81 480 regions), where appending them while they are hot costs ~2 µs."""
 
-    def __init__(self, nz: int, ntheta: int) -> None:
+    def __init__(self, nz: int, ntheta: int, m: int) -> None:
         self.active_sets: list[tuple[int, ...]] = []
+        self._masks = np.empty((64, words_for(m)), np.int64)  # the active sets as bit masks
         self._K = np.empty((64, nz, ntheta))
         self._k = np.empty((64, nz))
         self._centres = np.empty((64, ntheta))
@@ -181,6 +190,7 @@ class _LawStore:
             self._k = _grown(self._k, capacity, regions)
             self._centres = _grown(self._centres, capacity, regions)
             self._radii = _grown(self._radii, capacity, regions)
+            self._masks = _grown(self._masks, capacity, regions)
         start = self._multipliers
         end = start + len(law.active)
         if end > self._l.size:
@@ -191,6 +201,7 @@ class _LawStore:
         self._k[regions] = law.k
         self._centres[regions] = centre
         self._radii[regions] = radius
+        self._masks[regions] = mask_of(np.array(law.active, dtype=np.int64), self._masks.shape[1])
         self._L[start:end] = law.L
         self._l[start:end] = law.l
         self._multipliers = end
@@ -200,6 +211,10 @@ class _LawStore:
     def multipliers(self, offset: int, count: int) -> tuple[np.ndarray, np.ndarray]:
         """(L, l) of the ``count`` multipliers from ``offset`` (views, valid until the next append)."""
         return self._L[offset:offset + count], self._l[offset:offset + count]
+
+    def masks(self) -> np.ndarray:
+        """The active set of every region as a bit mask (the buffer whole, as ``_RowStore.buffers``)."""
+        return self._masks
 
     def view(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(K, k, L, l, centres, radii) of the regions appended so far."""
@@ -311,6 +326,100 @@ def _settled_at_facets(A, b, ends, points, crossed, number, known, stands, rows,
 
 
 @numba.njit(cache=True)
+def _plan_crossings(A, b, ends, points, crossed, kinds, indices, masks, number, active, known_keys,
+                    known_values, closed_keys, closed_values, nz, G, L, l, P, p, steps, touch_tol,
+                    membership_tol, coefficient_tol, rows):
+    """The crossings of facets ``rows`` (of region ``number`` of the row store, none a row of the
+    parameter set) into regions already known, planned without leaving compiled code. Returns the rows
+    of (rows, neighbour, tested, leaving, sliver); per facet:
+
+    - the known region that settles the crossing at the facet's own point (found with the facets),
+      without centring it, or −1: one that holds both that point (to ``touch_tol``) and a step across
+      it (``steps``), as the crossing from the facet's centre settles it;
+    - the region tested (−1: none), and the constraint j that leaves when the region tested is the
+      exchange 𝒜 ∪ {i} ∖ {j} (−1: it is the guess). The answer changes with the regions added only
+      when the guess, or that exchange, finds another region;
+    - whether (1) or not (0) a settled crossing found another region than the combinatorial
+      neighbour, which may then be a sliver to build: it was not built or found to fail LICQ
+      (``closed_*``) and has at most n_z = ``nz`` constraints.
+
+    The region tested is the combinatorial neighbour (𝒜 with the facet's constraint i added or
+    removed), or, when i enters and 𝒜 ∪ {i} is not known, the exchange that :func:`_leaving_rows`
+    predicts. About half the crossings of MPQP1 #37 (97 541 of 198 681) are exchanges into a full
+    active set (|𝒜| = n_z, so 𝒜 ∪ {i} fails LICQ); of #62, 23 512 are exchanges into smaller ones,
+    12 895 of them where a_i is a combination of 𝒜's rows. Where the region tested settles the crossing
+    and is no exchange, its facets back into region ``number`` are marked crossed."""
+    here = 0 if number == 0 else ends[number - 1]
+    count = rows.size
+    words = masks.shape[1]
+    guesses = np.empty((count, words), np.int64)
+    tested = np.empty(count, np.int64)
+    leaving = np.full(count, -1, np.int64)
+    entering = np.empty(count, np.int64)
+    n_entering = 0
+    for q in range(count):
+        r = here + rows[q]
+        i = indices[r]
+        guesses[q] = masks[number]
+        bit = np.int64(1) << (i % WORD_BITS)
+        if kinds[r] == 0:
+            guesses[q, i // WORD_BITS] |= bit
+        else:
+            guesses[q, i // WORD_BITS] &= ~bit
+        tested[q] = lookup(known_keys, known_values, guesses[q])
+        if tested[q] < 0 and kinds[r] == 0:
+            entering[n_entering] = q
+            n_entering += 1
+    if n_entering and active.size:
+        chosen = entering[:n_entering]
+        predicted = _leaving_rows(G, active, rows[chosen], indices[here + rows[chosen]], L, l,
+                                  points[here:ends[number]], coefficient_tol)
+        exchange = np.empty(words, np.int64)
+        for e in range(n_entering):
+            j = predicted[e]
+            if j >= 0:
+                q = chosen[e]
+                leaving[q] = j
+                exchange[:] = guesses[q]
+                exchange[j // WORD_BITS] &= ~(np.int64(1) << (j % WORD_BITS))
+                tested[q] = lookup(known_keys, known_values, exchange)
+    settled = _settled_at_facets(A, b, ends, points, crossed, number, tested, (tested >= 0) & (leaving < 0),
+                                 rows, P, p, steps, touch_tol, membership_tol)
+    plan = np.zeros((5, count), np.int64)  # one array: each array returned costs ~1 µs to hand back
+    plan[0] = rows
+    plan[2] = tested
+    plan[3] = leaving
+    for q in range(count):
+        r = tested[q] if settled[q] else -1
+        plan[1, q] = r
+        if r < 0 or active.size + (1 if kinds[here + rows[q]] == 0 else -1) > nz:
+            continue
+        differs = False
+        for w in range(words):
+            differs = differs or masks[r, w] != guesses[q, w]
+        plan[4, q] = differs and lookup(closed_keys, closed_values, guesses[q]) < 0
+    return plan
+
+
+@numba.njit(cache=True)
+def _plan_region(A, b, ends, points, crossed, kinds, indices, masks, number, active, known_keys,
+                 known_values, closed_keys, closed_values, nz, G, L, l, P, p, steps, touch_tol,
+                 membership_tol, coefficient_tol, offset):
+    """:func:`_plan_crossings` of every facet of region ``number`` (whose rows start at ``offset``) not
+    marked crossed and not a row of the parameter set, in row order; those rows come first."""
+    end = ends[number]
+    rows = np.empty(end - offset, np.int64)
+    count = 0
+    for r in range(offset, end):
+        if not crossed[r] and kinds[r] != 2:
+            rows[count] = r - offset
+            count += 1
+    return _plan_crossings(A, b, ends, points, crossed, kinds, indices, masks, number, active, known_keys,
+                           known_values, closed_keys, closed_values, nz, G, L, l, P, p, steps, touch_tol,
+                           membership_tol, coefficient_tol, rows[:count])
+
+
+@numba.njit(cache=True)
 def _mark_way_back(A, b, ends, points, crossed, neighbour, number, row, tol):
     """Set ``crossed`` for the rows of region ``neighbour`` of the store (A, b, ends, points) that lie on
     the hyperplane of row ``row`` of region ``number`` with the opposite normal (equal to
@@ -343,18 +452,22 @@ def _with(active: tuple[int, ...], i: int) -> tuple[int, ...]:
     return active[:at] + (i,) + active[at:]
 
 
+def _exchange(active: tuple[int, ...], leaving: int, entering: int) -> tuple[int, ...]:
+    """The ascending active set with constraint ``leaving`` removed and ``entering`` added."""
+    return _with(_without(active, active.index(leaving)), entering)
+
+
 def _without(active: tuple[int, ...], at: int) -> tuple[int, ...]:
     """The active set less its entry at position ``at``."""
     return active[:at] + active[at + 1:]
 
 
-def _row_origins(law: ActiveSetLaw, rows: np.ndarray) -> tuple[list[int], list[int]]:
+def _row_origins(law: ActiveSetLaw, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Kind and origin of each of ``rows`` of the stacked system [rows_A; P] θ ≤ [rows_b; p] of ``law``:
     0 and the constraint for a primal row (one per inactive constraint, ascending), 1 and the
     constraint for a dual row (one per active one), 2 and the parameter-set row for the rest."""
-    kinds, indices = _row_origins_of(np.array(law.active, dtype=np.int64), law.rows_b.size,
-                                     rows.astype(np.int64, copy=False))
-    return kinds.tolist(), indices.tolist()
+    return _row_origins_of(np.array(law.active, dtype=np.int64), law.rows_b.size,
+                           rows.astype(np.int64, copy=False))
 
 
 @numba.njit(cache=True)
@@ -419,8 +532,12 @@ class _Explorer:
         self.boundary: list[tuple[np.ndarray, float]] = []
         self.started = time.perf_counter()
         self.rows = _RowStore(problem.ntheta)
-        self.laws = _LawStore(problem.nz, problem.ntheta)
+        self.laws = _LawStore(problem.nz, problem.ntheta, problem.m)
+        # region_of_active for the kernels, and the active sets whose law is never built again (those in
+        # seen or _dependent): both written only through _index_region and _close.
         self.region_of_active: dict[tuple[int, ...], int] = {}
+        self._known = ActiveSetIndex(problem.m)
+        self._closed = ActiveSetIndex(problem.m)
         self.regions_of_law: dict[bytes, list[int]] = {}
         self.rng = np.random.default_rng(0)
         self._supports: dict[bytes, float | None] = {}  # h(a) by _normal_key(a); None: no LP optimum
@@ -465,6 +582,7 @@ class _Explorer:
         if active in self.seen:
             return None
         self.seen.add(active)
+        self._closed[active] = 1
         law = law or self.algebra.law(active)
         found = self._facets(law, interior)
         if found is None:
@@ -475,15 +593,15 @@ class _Explorer:
         key = _law_key(law)
         for other in self.regions_of_law.get(key, ()):
             if self._contains(other, center, tol=-0.5 * radius):
-                self.region_of_active[active] = other
+                self._index_region(active, other)
                 return other
         kinds, indices = _row_origins(law, rows)
-        offset = self.rows.append(A, b, facet_points)
+        offset = self.rows.append(A, b, facet_points, kinds, indices)
         multipliers = self.laws.append(law, center, radius)
-        self.regions.append(_Region(active, multipliers, A, b, kinds, indices, center, radius, facet_points,
-                                    offset))
+        self.regions.append(_Region(active, multipliers, A, b, kinds.tolist(), indices.tolist(), center,
+                                    radius, facet_points, offset))
         number = len(self.regions) - 1
-        self.region_of_active[active] = number
+        self._index_region(active, number)
         self.regions_of_law.setdefault(key, []).append(number)
         self.queue.append(number)
         self._queued_facets += rows.size
@@ -492,6 +610,10 @@ class _Explorer:
         self._check_limits()
         self._report()
         return number
+
+    def _index_region(self, active: tuple[int, ...], number: int) -> None:
+        self.region_of_active[active] = number
+        self._known[active] = number
 
     def _facets(self, law: ActiveSetLaw, interior: np.ndarray | None) -> polytope.Facets:
         """``polytope.region_facets`` of the law's region from ``interior``; with processes=2, from the
@@ -635,42 +757,40 @@ class _Explorer:
     def _cross_facets(self, number: int) -> None:
         """Cross, in row order, every facet of region ``number`` not marked as leading back.
 
-        The crossings into regions already known (most of them) are tested for all facets at once
-        (:meth:`_across_to_known`), since each one alone cost more in calls than in arithmetic. A
-        crossing that builds a region can make a later facet's neighbour known, so after one the later
-        facets whose answer could change are tested again, one by one: the regions found, and their
-        order, are those of crossing each facet in turn. The facets of neighbours that lead back here
-        are marked after the last crossing, in one call: marks are read only when a region's own
-        crossings begin, and this region's began already.
+        The crossings into regions already known (most of them) are planned for all facets at once, in
+        one compiled call (:func:`_plan_region`): a Python loop over the facets cost more than the
+        arithmetic. A crossing that builds a region can make a later facet's neighbour known, so after
+        one the later facets whose answer could change are planned again, one by one: the regions
+        found, and their order, are those of crossing each facet in turn. The facets of neighbours
+        that lead back here are marked after the last crossing, in one call: marks are read only when
+        a region's own crossings begin, and this region's began already.
         """
         region = self.regions[number]
         active = region.active  # ascending, as every active set here
-        rows: list[int] = []
-        guesses: list[tuple[int, ...]] = []
-        for row in self.rows.uncrossed(region.offset, region.b.size):
-            kind, index = region.kinds[row], region.indices[row]
-            if kind == 2:  # a row of the parameter set, which bounds 𝓕 already
-                continue
-            rows.append(row)
-            if kind == 0:  # an inactive constraint becomes active
-                guesses.append(_with(active, index))
-            else:  # an active one leaves
-                guesses.append(_without(active, active.index(index)))
+        plan = _plan_region(*self._plan_data(number), region.offset)
+        rows, neighbours, tested, leaving, sliver = plan.tolist()
         known_before = len(self.region_of_active)
         way_back: tuple[list[int], list[int]] = ([], [])  # (neighbour, row) of each exchange found
-        answers = zip(rows, guesses, *self._across_to_known(number, rows, guesses), strict=True)
-        for row, guess, neighbour, tested, exchange in answers:
-            if (tested < 0 or exchange is not None) and len(self.region_of_active) != known_before and (
-                    guess in self.region_of_active
-                    or (exchange is not None and self.region_of_active.get(exchange, -1) != tested)):
-                (neighbour,), (tested,), (exchange,) = self._across_to_known(number, [row], [guess])
-            if neighbour >= 0:
-                if exchange is not None:  # else the way back is marked already
+        for q, row in enumerate(rows):
+            neighbour, j = neighbours[q], leaving[q]
+            if neighbour >= 0 and not sliver[q] and (j < 0 or len(self.region_of_active) == known_before):
+                if j >= 0:  # an exchange, which no region built since the plan can change
                     way_back[0].append(neighbour)
                     way_back[1].append(row)
-                if self.regions[neighbour].active != guess:
-                    self._build_sliver(guess, region.points[row],
-                                       independent=region.kinds[row] == 1)
+                continue  # settled, with no sliver to try
+            kind, index = region.kinds[row], region.indices[row]
+            guess = _with(active, index) if kind == 0 else _without(active, active.index(index))
+            if (tested[q] < 0 or j >= 0) and len(self.region_of_active) != known_before and (
+                    guess in self.region_of_active
+                    or (j >= 0 and self.region_of_active.get(_exchange(active, j, index), -1) != tested[q])):
+                (_,), (neighbour,), _, (j,), (sliver[q],) = _plan_crossings(
+                    *self._plan_data(number), np.array([row], dtype=np.int64)).tolist()
+            if neighbour >= 0:
+                if j >= 0:  # an exchange; else the way back is marked already
+                    way_back[0].append(neighbour)
+                    way_back[1].append(row)
+                if sliver[q]:
+                    self._build_sliver(guess, region.points[row], independent=kind == 1)
             else:
                 self._cross_from_centre(number, row, guess)
         if way_back[0]:
@@ -678,44 +798,15 @@ class _Explorer:
                             np.array(way_back[1], dtype=np.int64), _TOUCH_TOL)
         self._centres.pop(number, None)
 
-    def _across_to_known(
-        self, number: int, rows: list[int], guesses: list[tuple[int, ...]]
-    ) -> tuple[list[int], list[int], list[tuple[int, ...] | None]]:
-        """For each facet ``rows[q]`` of region ``number`` with the combinatorial neighbour ``guesses[q]``
-        (not a facet of the parameter set), the known region that settles its crossing at the facet's
-        own point (found with the facets), without centring it, or −1: a region that holds both that
-        point (to ``_TOUCH_TOL``) and a step across it (``_KNOWN_STEPS``), as :meth:`_cross_from_centre`
-        settles a crossing at the centre. Also the region tested (−1: none) and the exchange it came
-        from (None: the guess): the answer changes with the regions added only when the guess, or that
-        exchange, finds another region.
-
-        The neighbour is the guess or, when constraint i enters and 𝒜 ∪ {i} is not known, the exchange
-        𝒜 ∪ {i} ∖ {j} that :func:`_leaving_rows` predicts. About half the crossings of MPQP1 #37 (97 541
-        of 198 681) are exchanges into a full active set (|𝒜| = n_z, so 𝒜 ∪ {i} fails LICQ); of #62,
-        23 512 are exchanges into smaller ones, 12 895 of them where a_i is a combination of 𝒜's rows."""
+    def _plan_data(self, number: int) -> tuple:
+        """The arguments of :func:`_plan_crossings` before ``rows``, for region ``number``."""
         region = self.regions[number]
         active = region.active
-        known = [self.region_of_active.get(guess, -1) for guess in guesses]
-        exchanges: list[tuple[int, ...] | None] = [None] * len(rows)
-        entering = [q for q, k in enumerate(known) if k < 0 and region.kinds[rows[q]] == 0]
-        points = region.points
-        if entering and active:
-            leaving = _leaving_rows(self.dual_qp.gram, np.array(active, dtype=np.int64),
-                                    np.array([rows[q] for q in entering], dtype=np.int64),
-                                    np.array([region.indices[rows[q]] for q in entering], dtype=np.int64),
-                                    *self.laws.multipliers(region.multipliers, len(active)), points,
-                                    EXCHANGE_COEFFICIENT)
-            for q, j in zip(entering, leaving.tolist(), strict=True):
-                if j >= 0:
-                    exchanges[q] = _with(_without(active, active.index(j)), region.indices[rows[q]])
-                    known[q] = self.region_of_active.get(exchanges[q], -1)
-        if not any(k >= 0 for k in known):
-            return known, known, exchanges
-        stands = np.array([k >= 0 and exchange is None for k, exchange in zip(known, exchanges, strict=True)])
-        settled = _settled_at_facets(*self.rows.buffers(), number, np.array(known, dtype=np.int64),
-                                     stands, np.array(rows, dtype=np.int64), self.P, self.p, _KNOWN_STEPS,
-                                     _TOUCH_TOL, MEMBERSHIP_TOL)
-        return [k if ok else -1 for k, ok in zip(known, settled.tolist(), strict=True)], known, exchanges
+        return (*self.rows.buffers(), *self.rows.origins(), self.laws.masks(), number,
+                np.array(active, dtype=np.int64), self._known.keys, self._known.values, self._closed.keys,
+                self._closed.values, self.problem.nz, self.dual_qp.gram,
+                *self.laws.multipliers(region.multipliers, len(active)), self.P, self.p, _KNOWN_STEPS,
+                _TOUCH_TOL, MEMBERSHIP_TOL, EXCHANGE_COEFFICIENT)
 
     def _cross_from_centre(self, number: int, row: int, guess: tuple[int, ...]) -> None:
         """Cross facet ``row`` of region ``number`` (of combinatorial neighbour ``guess``) from the facet's
@@ -777,6 +868,7 @@ class _Explorer:
             law = self.algebra.law(guess) if independent or self.algebra.independent(guess) else None
             if law is None:
                 self._dependent.add(guess)
+                self._closed[guess] = 1
             self._last_guess = (guess, law)
         return self._last_guess[1]
 
