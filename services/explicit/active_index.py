@@ -70,6 +70,12 @@ def _insert(keys: np.ndarray, values: np.ndarray, mask: np.ndarray, value: int) 
 
 
 @numba.njit(cache=True)
+def _insert_set(keys: np.ndarray, values: np.ndarray, active: np.ndarray, value: int) -> bool:
+    """:func:`_insert` of the mask of ``active`` (one call from Python: a mask handed back costs ~1 µs)."""
+    return _insert(keys, values, mask_of(active, keys.shape[1]), value)
+
+
+@numba.njit(cache=True)
 def _rehashed(keys: np.ndarray, values: np.ndarray, slots: int) -> tuple[np.ndarray, np.ndarray]:
     grown_keys = np.zeros((slots, keys.shape[1]), np.int64)
     grown_values = np.full(slots, -1, np.int64)
@@ -94,7 +100,7 @@ class ActiveSetIndex:
             raise ValueError(f"an index value must be non-negative, got {value}")
         if 2 * (self._count + 1) > self.values.size:
             self.keys, self.values = _rehashed(self.keys, self.values, 2 * self.values.size)
-        if _insert(self.keys, self.values, mask_of(np.array(active, dtype=np.int64), self.words), value):
+        if _insert_set(self.keys, self.values, np.array(active, dtype=np.int64), value):
             self._count += 1
 
     def get(self, active: tuple[int, ...]) -> int:
