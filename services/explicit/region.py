@@ -56,8 +56,9 @@ class RegionTable(Sequence[CriticalRegion]):
     """The critical regions of a partition, held as stacked arrays; region i becomes a
     :class:`CriticalRegion` (views into them) only when it is asked for.
 
-    A solve ends with its regions here, where building a record of a dozen array slices for each cost
-    ~20 µs a region: 6 s of MPQP1 #2's 116 (313 512 regions), once the exploration had ended.
+    A solve ends with its regions here, where building a record of a dozen array slices for each, from
+    each region's own arrays, cost ~20 µs a region after the exploration (MPQP1 #28, 81 480 regions:
+    1.6 s, against 0.36 s for this table).
 
     Attributes
     ----------

@@ -497,8 +497,8 @@ def _row_origins_of(active: np.ndarray, m: int, rows: np.ndarray) -> tuple[np.nd
 
 @dataclass
 class _Region:
-    # Not the law itself: its buffer holds every row of the region before the redundant ones go (~4 KB,
-    # ~1 GB over MPQP1 #2's 313 512 regions), and the optimiser and multipliers are in the law store.
+    # Not the law itself: its buffer holds every row of the region before the redundant ones go (m·nθ
+    # numbers, ~4 KB at MPQP1's sizes), and the optimiser, multipliers and centre are in the law store.
     active: tuple[int, ...]
     multipliers: int  # offset of its multipliers' rows in the explorer's law store
     A: np.ndarray  # irredundant, unit-norm rows (scaled units)
@@ -507,7 +507,6 @@ class _Region:
     # and the constraint (or parameter row) it comes from.
     kinds: list[int]
     indices: list[int]
-    center: np.ndarray
     radius: float
     points: np.ndarray  # a point of each facet, in its relative interior
     offset: int  # of its first row in the explorer's row store
@@ -598,8 +597,8 @@ class _Explorer:
         kinds, indices = _row_origins(law, rows)
         offset = self.rows.append(A, b, facet_points, kinds, indices)
         multipliers = self.laws.append(law, center, radius)
-        self.regions.append(_Region(active, multipliers, A, b, kinds.tolist(), indices.tolist(), center,
-                                    radius, facet_points, offset))
+        self.regions.append(_Region(active, multipliers, A, b, kinds.tolist(), indices.tolist(), radius,
+                                    facet_points, offset))
         number = len(self.regions) - 1
         self._index_region(active, number)
         self.regions_of_law.setdefault(key, []).append(number)
