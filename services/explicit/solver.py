@@ -168,7 +168,8 @@ class _LawStore:
     """The active set, optimiser z = K s + k, multipliers λ = L s + l, centre and radius of every region
     found so far, stacked as each region is built (geometric growth, as :class:`_RowStore`): gathering
     them from the regions' own arrays after the exploration cost ~9 µs a region, a cache miss for each
-    array (0.76 s of MPQP1 #28's 81 480 regions), where appending them while they are hot costs ~2 µs."""
+    array (0.76 s of MPQP1 #28's 81 480 regions); appended as each region is built, they are still in
+    cache (with the RegionTable, #28's rewrite into θ went 1.6 → 0.36 s)."""
 
     def __init__(self, nz: int, ntheta: int, m: int) -> None:
         self.active_sets: list[tuple[int, ...]] = []
