@@ -508,7 +508,6 @@ class _Region:
     # and the constraint (or parameter row) it comes from.
     kinds: list[int]
     indices: list[int]
-    radius: float
     points: np.ndarray  # a point of each facet, in its relative interior
     offset: int  # of its first row in the explorer's row store
 
@@ -533,8 +532,8 @@ class _Explorer:
         self.started = time.perf_counter()
         self.rows = _RowStore(problem.ntheta)
         self.laws = _LawStore(problem.nz, problem.ntheta, problem.m)
-        # region_of_active for the kernels, and the active sets whose law is never built again (those in
-        # seen or _dependent): both written only through _index_region and _close.
+        # region_of_active for the kernels (written with it, by _index_region), and the active sets whose
+        # law is never built again (written where seen and _dependent grow).
         self.region_of_active: dict[tuple[int, ...], int] = {}
         self._known = ActiveSetIndex(problem.m)
         self._closed = ActiveSetIndex(problem.m)
@@ -598,8 +597,8 @@ class _Explorer:
         kinds, indices = _row_origins(law, rows)
         offset = self.rows.append(A, b, facet_points, kinds, indices)
         multipliers = self.laws.append(law, center, radius)
-        self.regions.append(_Region(active, multipliers, A, b, kinds.tolist(), indices.tolist(), radius,
-                                    facet_points, offset))
+        self.regions.append(_Region(active, multipliers, A, b, kinds.tolist(), indices.tolist(), facet_points,
+                                    offset))
         number = len(self.regions) - 1
         self._index_region(active, number)
         self.regions_of_law.setdefault(key, []).append(number)
@@ -952,7 +951,8 @@ class _Explorer:
         starts = np.r_[0, ends[:-1]]
         covered = np.zeros(samples.shape[0], dtype=bool)
         remaining = np.arange(samples.shape[0])
-        order = np.argsort([-r.radius for r in self.regions], kind="stable")
+        *_, radii = self.laws.view()
+        order = np.argsort(-radii, kind="stable")
         at = 0
         while at < order.size and remaining.size:
             group = [order[at]]
@@ -1125,11 +1125,15 @@ _COLLECTOR = _CollectorPause()
 
 
 def _rows_to_theta(
-    A: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray
+    A: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray, in_place: bool = False
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Rows A s ≤ b in scaled s = (θ − c)/d, rewritten in θ (each row keeps unit norm in s)."""
-    A_t = A / d
-    return A_t, b + A_t @ c
+    """Rows A s ≤ b in scaled s = (θ − c)/d, rewritten in θ (each row keeps unit norm in s); with
+    ``in_place``, into A and b themselves."""
+    if not in_place:
+        A, b = A.copy(), b.copy()
+    A /= d
+    b += A @ c
+    return A, b
 
 
 def _to_theta_units(
@@ -1147,9 +1151,8 @@ def _to_theta_units(
     Q_v = Q_s * np.outer(1.0 / d, 1.0 / d)
     q_v = q_s / d - Q_v @ c
     c_v = c_s - q_s @ (c / d) + 0.5 * ((c / d) @ Q_s) @ (c / d)
-    A, b, ends = rows.view()
-    A /= d
-    b += A @ c
+    A_s, b_s, ends = rows.view()
+    A, b = _rows_to_theta(A_s, b_s, c, d, in_place=True)
     L = L_s / d
     l = l_s - L @ c
     return RegionTable(A, b, ends.copy(), list(laws.active_sets), K, k, L, l, Q_v, q_v, c_v,
