@@ -184,12 +184,14 @@ def _as_arrays(found: list[Facet], n: int) -> tuple[np.ndarray, np.ndarray]:
             np.array([f.point for f in found]).reshape(len(found), n))
 
 
+@numba.njit(cache=True)
 def facet_centre(A: np.ndarray, b: np.ndarray, row: int, point: np.ndarray) -> np.ndarray:
     """A point of facet ``row`` of {θ : A θ ≤ b} (its rows all facets) moved from ``point``, in the
     facet's relative interior, towards the facet's analytic centre within its hyperplane: the step
     across the facet starts there, away from the facet's own boundary. Damped Newton steps
-    (``FACET_CENTRE_ITERATIONS``) on the barrier of the other rows, with row ``row`` held as an equality."""
-    return _newton_centre(A, b, row, np.ascontiguousarray(point, dtype=float), FACET_CENTRE_ITERATIONS)
+    (``FACET_CENTRE_ITERATIONS``) on the barrier of the other rows, with row ``row`` held as an equality.
+    Compiled, so that kernels call it too."""
+    return _newton_centre(A, b, row, point, FACET_CENTRE_ITERATIONS)
 
 
 #: What :func:`region_facets` returns: (rows, A_f, b_f, points, centre, radius), or None.

@@ -50,8 +50,8 @@ ProgressCallback = Callable[[int, int], None]
 
 #: Steps tried across a facet, in scaled units, shrinking until the neighbour touches the facet.
 _STEPS = (FACET_STEP, FACET_STEP / 10, FACET_STEP / 100, FACET_STEP / 1000)
-#: ``_STEPS`` as a column, to step from one point along a normal by each at once.
-_STEP_COLUMN = np.array(_STEPS)[:, None]
+#: ``_STEPS`` as an array, for kernels.
+_STEP_ARRAY = np.array(_STEPS)
 #: A neighbour "touches" the facet when the facet point violates none of its rows by more than this.
 _TOUCH_TOL = 1e-8
 #: Steps across a facet from the facet's own point into a known neighbour (:func:`_plan_crossings`):
@@ -103,8 +103,8 @@ class _RowStore:
     """The rows of every region found so far, region after region, in buffers that grow geometrically
     (amortised O(1) append); region r's rows end (exclusive) at ``ends[r]``. With each row, a point
     of its facet and whether the facet's crossing is settled already (it leads back into a known
-    region), and the row's origin (:func:`_row_origins`), which the compiled kernels read and set for a
-    region's facets at once."""
+    region), and the row's origin (:func:`_row_origins_of`), which the compiled kernels read and set
+    for a region's facets at once."""
 
     def __init__(self, ntheta: int) -> None:
         self._A = np.empty((256, ntheta))
@@ -117,10 +117,12 @@ class _RowStore:
         self._size = 0
         self._regions = 0
 
-    def append(self, A: np.ndarray, b: np.ndarray, points: np.ndarray, kinds: np.ndarray,
-               indices: np.ndarray) -> int:
-        """Append a region's rows, facet points (its crossings unsettled) and the rows' origins; its first
-        row's offset."""
+    def append(self, A: np.ndarray, b: np.ndarray, points: np.ndarray, active: np.ndarray, m: int,
+               rows: np.ndarray) -> int:
+        """Append a region's rows, facet points (its crossings unsettled) and the rows' origins, which
+        :func:`_row_origins_of` finds from ``rows`` (their indices in the region's stacked system), its
+        active set and m; its first row's offset. One compiled call: the eight copies into the buffers
+        and the origins, each a numpy call, cost ~25 µs a region."""
         offset = self._size
         end = offset + b.size
         if end > self._b.size:
@@ -133,16 +135,15 @@ class _RowStore:
             self._indices = _grown(self._indices, capacity, offset)
         if self._regions == self._ends.size:
             self._ends = _grown(self._ends, 2 * self._ends.size, self._regions)
-        self._A[self._size:end] = A
-        self._b[self._size:end] = b
-        self._points[self._size:end] = points
-        self._crossed[self._size:end] = False
-        self._kinds[self._size:end] = kinds
-        self._indices[self._size:end] = indices
-        self._ends[self._regions] = end
+        _write_rows(self._A, self._b, self._points, self._crossed, self._kinds, self._indices, self._ends,
+                    offset, self._regions, A, b, points, active, m, rows)
         self._size = end
         self._regions += 1
         return offset
+
+    def origins_at(self, offset: int, count: int) -> tuple[list[int], list[int]]:
+        """(kinds, indices) of the ``count`` rows from ``offset``, as lists."""
+        return self._kinds[offset:offset + count].tolist(), self._indices[offset:offset + count].tolist()
 
     def view(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return self._A[:self._size], self._b[:self._size], self._ends[:self._regions]
@@ -182,8 +183,9 @@ class _LawStore:
         self._l = np.empty(64)
         self._multipliers = 0
 
-    def append(self, law: ActiveSetLaw, centre: np.ndarray, radius: float) -> int:
-        """Append a region's law, centre and radius; the offset of its multipliers' rows."""
+    def append(self, law: ActiveSetLaw, active: np.ndarray, centre: np.ndarray, radius: float) -> int:
+        """Append a region's law (its active set also as the array ``active``), centre and radius; the
+        offset of its multipliers' rows. The copies are one compiled call (as numpy calls, ~15 µs)."""
         regions = len(self.active_sets)
         if regions == self._radii.size:
             capacity = 2 * regions
@@ -193,18 +195,13 @@ class _LawStore:
             self._radii = _grown(self._radii, capacity, regions)
             self._masks = _grown(self._masks, capacity, regions)
         start = self._multipliers
-        end = start + len(law.active)
+        end = start + active.size
         if end > self._l.size:
             capacity = max(2 * self._l.size, end)
             self._L = _grown(self._L, capacity, start)
             self._l = _grown(self._l, capacity, start)
-        self._K[regions] = law.K
-        self._k[regions] = law.k
-        self._centres[regions] = centre
-        self._radii[regions] = radius
-        self._masks[regions] = mask_of(np.array(law.active, dtype=np.int64), self._masks.shape[1])
-        self._L[start:end] = law.L
-        self._l[start:end] = law.l
+        _write_law(self._K, self._k, self._centres, self._radii, self._masks, self._L, self._l, regions,
+                   start, law.K, law.k, law.L, law.l, active, centre, radius)
         self._multipliers = end
         self.active_sets.append(law.active)
         return start
@@ -230,6 +227,36 @@ def _grown(buffer: np.ndarray, capacity: int, used: int) -> np.ndarray:
     grown = np.empty((capacity,) + buffer.shape[1:], dtype=buffer.dtype)
     grown[:used] = buffer[:used]
     return grown
+
+
+@numba.njit(cache=True)
+def _write_rows(A_buf, b_buf, points_buf, crossed_buf, kinds_buf, indices_buf, ends, offset, region, A, b,
+                points, active, m, rows):
+    """Kernel of :meth:`_RowStore.append`: region ``region``'s rows from ``offset``."""
+    kinds, indices = _row_origins_of(active, m, rows)
+    for q in range(b.size):
+        at = offset + q
+        for c in range(A.shape[1]):
+            A_buf[at, c] = A[q, c]
+            points_buf[at, c] = points[q, c]
+        b_buf[at] = b[q]
+        crossed_buf[at] = False
+        kinds_buf[at] = kinds[q]
+        indices_buf[at] = indices[q]
+    ends[region] = offset + b.size
+
+
+@numba.njit(cache=True)
+def _write_law(K_buf, k_buf, centres, radii, masks, L_buf, l_buf, region, start, K, k, L, l, active, centre,
+               radius):
+    """Kernel of :meth:`_LawStore.append`: region ``region``'s law, its multipliers' rows from ``start``."""
+    K_buf[region] = K
+    k_buf[region] = k
+    centres[region] = centre
+    radii[region] = radius
+    masks[region] = mask_of(active, masks.shape[1])
+    L_buf[start:start + active.size] = L
+    l_buf[start:start + active.size] = l
 
 
 @numba.njit(cache=True)
@@ -447,6 +474,55 @@ def _mark_ways_back(A, b, ends, points, crossed, neighbours, number, rows, tol):
         _mark_way_back(A, b, ends, points, crossed, neighbours[q], number, rows[q], tol)
 
 
+@numba.njit(cache=True)
+def _starts_across(centre, normal, point, steps):
+    """The points a neighbour across a facet is built from (``_Explorer._starts``): the facet's centre
+    stepped across by each of ``steps``, then the facet's point."""
+    starts = np.empty((steps.size + 1, centre.size))
+    for q in range(steps.size):
+        for c in range(centre.size):
+            starts[q, c] = centre[c] + steps[q] * normal[c]
+    starts[steps.size] = point
+    return starts
+
+
+@numba.njit(cache=True)
+def _new_guesses(kinds, indices, offset, count, mask, full, closed_keys, closed_values, guessed_keys,
+                 guessed_values, A, b, points, steps, centred):
+    """The facets of a region (its ``count`` rows from ``offset`` in the row store, its active set
+    ``mask``) across which lies a combinatorial neighbour neither built, nor failing LICQ
+    (``closed_*``), nor guessed before (``guessed_*``), in row order; none across a parameter-set row,
+    nor across a primal row when the active set is ``full``. With ``centred``, for each of them also
+    the starts of :func:`_starts_across` and then the facet's centre, as one array (rows × (steps + 2)
+    × nθ): as one call, where each facet's guess, centre and starts had taken several numpy calls."""
+    rows = np.empty(count, np.int64)
+    found = 0
+    guess = np.empty(mask.size, np.int64)
+    for row in range(count):
+        kind = kinds[offset + row]
+        if kind == 2 or (kind == 0 and full):
+            continue
+        i = indices[offset + row]
+        guess[:] = mask
+        bit = np.int64(1) << (i % WORD_BITS)
+        if kind == 0:
+            guess[i // WORD_BITS] |= bit
+        else:
+            guess[i // WORD_BITS] &= ~bit
+        if lookup(closed_keys, closed_values, guess) >= 0 or lookup(guessed_keys, guessed_values, guess) >= 0:
+            continue
+        rows[found] = row
+        found += 1
+    n = A.shape[1]
+    starts = np.empty((found if centred else 0, steps.size + 2, n))
+    for q in range(starts.shape[0]):
+        row = rows[q]
+        centre = polytope.facet_centre(A, b, row, points[row])
+        starts[q, :steps.size + 1] = _starts_across(centre, A[row], points[row], steps)
+        starts[q, steps.size + 1] = centre
+    return rows[:found], starts
+
+
 def _with(active: tuple[int, ...], i: int) -> tuple[int, ...]:
     """The ascending active set with constraint i added."""
     at = bisect.bisect_left(active, i)
@@ -463,18 +539,12 @@ def _without(active: tuple[int, ...], at: int) -> tuple[int, ...]:
     return active[:at] + active[at + 1:]
 
 
-def _row_origins(law: ActiveSetLaw, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Kind and origin of each of ``rows`` of the stacked system [rows_A; P] θ ≤ [rows_b; p] of ``law``:
-    0 and the constraint for a primal row (one per inactive constraint, ascending), 1 and the
-    constraint for a dual row (one per active one), 2 and the parameter-set row for the rest."""
-    return _row_origins_of(np.array(law.active, dtype=np.int64), law.rows_b.size,
-                           rows.astype(np.int64, copy=False))
-
-
 @numba.njit(cache=True)
 def _row_origins_of(active: np.ndarray, m: int, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Kernel of :func:`_row_origins` (compiled: the list of inactive constraints alone, built in
-    Python, cost ~10 µs a region)."""
+    """Kind and origin of each of ``rows`` of the stacked system [rows_A; P] θ ≤ [rows_b; p] of the law of
+    ``active`` (m constraints): 0 and the constraint for a primal row (one per inactive constraint,
+    ascending), 1 and the constraint for a dual row (one per active one), 2 and the parameter-set row
+    for the rest."""
     primal = m - active.size
     inactive = np.empty(primal, np.int64)
     taken = 0
@@ -546,6 +616,7 @@ class _Explorer:
         # With processes=2, each combinatorial neighbour guessed and not built yet: the (region, facet)
         # it lies across.
         self._guessed_at: dict[tuple[int, ...], tuple[int, int]] = {}
+        self._guessed = ActiveSetIndex(problem.m)  # every active set ever in _guessed_at, for kernels
         # With processes=2, the facet centres computed for the guesses sent to the prefetch, by region and
         # row, until the region's facets are crossed: the crossing from that centre needs the same point.
         self._centres: dict[int, dict[int, np.ndarray]] = {}
@@ -594,11 +665,11 @@ class _Explorer:
             if self._contains(other, center, tol=-0.5 * radius):
                 self._index_region(active, other)
                 return other
-        kinds, indices = _row_origins(law, rows)
-        offset = self.rows.append(A, b, facet_points, kinds, indices)
-        multipliers = self.laws.append(law, center, radius)
-        self.regions.append(_Region(active, multipliers, A, b, kinds.tolist(), indices.tolist(), facet_points,
-                                    offset))
+        active_array = np.array(active, dtype=np.int64)
+        offset = self.rows.append(A, b, facet_points, active_array, self.problem.m, rows)
+        multipliers = self.laws.append(law, active_array, center, radius)
+        self.regions.append(_Region(active, multipliers, A, b, *self.rows.origins_at(offset, b.size),
+                                    facet_points, offset))
         number = len(self.regions) - 1
         self._index_region(active, number)
         self.regions_of_law.setdefault(key, []).append(number)
@@ -631,10 +702,7 @@ class _Explorer:
         crossing from the facet's centre steps to (``_STEPS``, the starts a one-process run mostly has),
         then the facet's point itself, on the neighbour's boundary."""
         region = self.regions[number]
-        starts = np.empty((len(_STEPS) + 1, self.problem.ntheta))
-        starts[:-1] = self._facet_centre(number, row) + _STEP_COLUMN * region.A[row]
-        starts[-1] = region.points[row]
-        return starts
+        return _starts_across(self._facet_centre(number, row), region.A[row], region.points[row], _STEP_ARRAY)
 
     def _facet_centre(self, number: int, row: int) -> np.ndarray:
         """``polytope.facet_centre`` of facet ``row`` of region ``number``, from the facet's point; with
@@ -655,17 +723,19 @@ class _Explorer:
         (|𝒜| = n_z) fails LICQ: the neighbour there is an exchange, found by a point solve."""
         region = self.regions[number]
         active = region.active
-        full = len(active) == self.problem.nz
-        for row, (kind, index) in enumerate(zip(region.kinds, region.indices, strict=True)):
-            if kind == 2 or (kind == 0 and full):
-                continue
+        rows, starts = _new_guesses(*self.rows.origins(), region.offset, len(region.kinds),
+                                    self.laws.masks()[number], len(active) == self.problem.nz,
+                                    self._closed.keys, self._closed.values, self._guessed.keys,
+                                    self._guessed.values, region.A, region.b, region.points, _STEP_ARRAY,
+                                    self.prefetch is not None)
+        for q, row in enumerate(rows.tolist()):
+            kind, index = region.kinds[row], region.indices[row]
             guess = _with(active, index) if kind == 0 else _without(active, active.index(index))
-            if guess in self.seen or guess in self._guessed_at:
-                continue
             self._guessed_at[guess] = (number, row)
+            self._guessed[guess] = 1
             if self.prefetch is not None:
-                self._centres.setdefault(number, {})[row] = self._facet_centre(number, row)
-                self.prefetch.send(guess, self._starts(number, row))
+                self._centres.setdefault(number, {})[row] = starts[q, -1]
+                self.prefetch.send(guess, starts[q, :-1])
         if self.prefetch is None and len(self.regions) >= PREFETCH_AFTER_REGIONS:
             self.prefetch = self._helpers.enter_context(RegionPrefetch(self.problem, self.P, self.p))
             for guess, facet in self._guessed_at.items():

@@ -536,7 +536,7 @@ def test_the_region_scan_finds_the_first_tight_container_else_the_first_loose_on
         picked = rng.integers(rows, size=int(rng.integers(1, 3)))
         violation[picked] = rng.choice([0.0, 0.5 * tol, 10 * tol, 0.5 * loose, 2 * loose, 1.0], picked.size)
         b = A @ s - violation
-        store.append(A, b, np.zeros((rows, ntheta)), np.zeros(rows, np.int64), np.zeros(rows, np.int64))
+        store.append(A, b, np.zeros((rows, ntheta)), np.empty(0, np.int64), rows, np.arange(rows))
         worst.append(float(np.max(A @ s - b)))
     tight = [r for r, w in enumerate(worst) if w <= tol]
     near = [r for r, w in enumerate(worst) if w <= loose]
