@@ -60,7 +60,7 @@ def lookup(keys: np.ndarray, values: np.ndarray, mask: np.ndarray) -> int:
 
 
 @numba.njit(cache=True)
-def _insert(keys: np.ndarray, values: np.ndarray, mask: np.ndarray, value: int) -> bool:
+def insert(keys: np.ndarray, values: np.ndarray, mask: np.ndarray, value: int) -> bool:
     """Set the value of ``mask``; True when it was not in the index."""
     at = _slot(keys, values, mask)
     new = values[at] < 0
@@ -71,8 +71,8 @@ def _insert(keys: np.ndarray, values: np.ndarray, mask: np.ndarray, value: int) 
 
 @numba.njit(cache=True)
 def _insert_set(keys: np.ndarray, values: np.ndarray, active: np.ndarray, value: int) -> bool:
-    """:func:`_insert` of the mask of ``active`` (one call from Python: a mask handed back costs ~1 µs)."""
-    return _insert(keys, values, mask_of(active, keys.shape[1]), value)
+    """:func:`insert` of the mask of ``active`` (one call from Python: a mask handed back costs ~1 µs)."""
+    return insert(keys, values, mask_of(active, keys.shape[1]), value)
 
 
 @numba.njit(cache=True)
@@ -81,7 +81,7 @@ def _rehashed(keys: np.ndarray, values: np.ndarray, slots: int) -> tuple[np.ndar
     grown_values = np.full(slots, -1, np.int64)
     for at in range(values.size):
         if values[at] >= 0:
-            _insert(grown_keys, grown_values, keys[at], values[at])
+            insert(grown_keys, grown_values, keys[at], values[at])
     return grown_keys, grown_values
 
 
@@ -98,10 +98,22 @@ class ActiveSetIndex:
     def __setitem__(self, active: tuple[int, ...], value: int) -> None:
         if value < 0:
             raise ValueError(f"an index value must be non-negative, got {value}")
-        if 2 * (self._count + 1) > self.values.size:
-            self.keys, self.values = _rehashed(self.keys, self.values, 2 * self.values.size)
+        self.reserve(1)
         if _insert_set(self.keys, self.values, np.array(active, dtype=np.int64), value):
             self._count += 1
+
+    def reserve(self, extra: int) -> None:
+        """Room for ``extra`` more sets at most half full, so that a kernel may insert them itself with
+        :func:`insert` (then :meth:`inserted` counts them)."""
+        slots = self.values.size
+        while 2 * (self._count + extra) > slots:
+            slots *= 2
+        if slots != self.values.size:
+            self.keys, self.values = _rehashed(self.keys, self.values, slots)
+
+    def inserted(self, count: int) -> None:
+        """Count ``count`` new sets that a kernel inserted, within :meth:`reserve`'s room."""
+        self._count += count
 
     def get(self, active: tuple[int, ...]) -> int:
         """The value of ``active``, or −1 (for tests and diagnostics; kernels call :func:`lookup`)."""

@@ -42,6 +42,7 @@ class ActiveSetLaw:
     l: np.ndarray
     rows_A: np.ndarray
     rows_b: np.ndarray
+    head: np.ndarray  # K, k, L, l flattened in that order (one view): the rest follows from them
 
 
 class ActiveSetAlgebra:
@@ -67,9 +68,23 @@ class ActiveSetAlgebra:
 
     def law(self, active: tuple[int, ...]) -> ActiveSetLaw:
         """Optimiser, multipliers and region inequalities of ``active`` (which must satisfy LICQ)."""
-        na, m, nt, nz = len(active), self._m, self._nt, self._nz
         packed = _law_arrays(np.array(active, dtype=np.int64), self._H, self._f, self._F, self._A, self._B,
                              self._b)
+        return self._views(active, packed)
+
+    def head_size(self, active: tuple[int, ...]) -> int:
+        """Numbers in the head of ``active``'s law (:meth:`law_from_head`)."""
+        return (self._nz + len(active)) * (self._nt + 1)
+
+    def law_from_head(self, active: tuple[int, ...], head: np.ndarray) -> ActiveSetLaw:
+        """:meth:`law` of ``active`` from its head, (K, k, L, l) flattened as ``ActiveSetLaw.head`` holds
+        them (another process's, say): the region's rows are rewritten from them by the same
+        arithmetic, so the law is the same to the bit."""
+        packed = _law_from_head(np.array(active, dtype=np.int64), self._A, self._B, self._b, head)
+        return self._views(active, packed)
+
+    def _views(self, active: tuple[int, ...], packed: np.ndarray) -> ActiveSetLaw:
+        na, m, nt, nz = len(active), self._m, self._nt, self._nz
         # Views in the kernel's order: K, k, L, l, rows_A, rows_b (each C-contiguous).
         e1 = nz * nt
         e2 = e1 + nz
@@ -78,7 +93,7 @@ class ActiveSetAlgebra:
         e5 = e4 + m * nt
         return ActiveSetLaw(tuple(active), packed[:e1].reshape(nz, nt), packed[e1:e2],
                             packed[e2:e3].reshape(na, nt), packed[e3:e4], packed[e4:e5].reshape(m, nt),
-                            packed[e5:])
+                            packed[e5:], packed[:e4])
 
     def value_functions(self, K: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(Q_v, q_v, c_v) of J*(θ) = ½ θᵀ Q_v θ + q_vᵀ θ + c_v on the regions of the laws z = K_r θ + k_r,
@@ -146,9 +161,6 @@ def _law_arrays(idx, H, f, F, A, B, b):
     region and per failed guess, and numpy's calls on these small matrices cost several times their
     arithmetic."""
     na, nt, nz = idx.size, B.shape[1], H.shape[0]
-    is_active = np.zeros(b.size, np.bool_)
-    is_active[idx] = True
-    inactive = np.flatnonzero(~is_active)
     size = nz + na
     kkt = np.zeros((size, size))
     rhs = np.zeros((size, nt + 1))
@@ -162,18 +174,40 @@ def _law_arrays(idx, H, f, F, A, B, b):
         rhs[nz + i, :nt] = B[idx[i]]
         rhs[nz + i, nt] = b[idx[i]]
     X = np.linalg.solve(kkt, rhs)
+    packed = np.empty(size * (nt + 1) + b.size * (nt + 1))
+    packed[:nz * nt].reshape(nz, nt)[:] = X[:nz, :nt]
+    packed[nz * nt:nz * (nt + 1)] = X[:nz, nt]
+    packed[nz * (nt + 1):nz * (nt + 1) + na * nt].reshape(na, nt)[:] = X[nz:, :nt]
+    packed[nz * (nt + 1) + na * nt:size * (nt + 1)] = X[nz:, nt]
+    _write_region_rows(idx, A, B, b, packed)
+    return packed
+
+
+@numba.njit(cache=True)
+def _law_from_head(idx, A, B, b, head):
+    """:func:`_law_arrays`' buffer from its head (K, k, L, l), without the KKT solve."""
+    nt = B.shape[1]
+    packed = np.empty(head.size + b.size * (nt + 1))
+    packed[:head.size] = head
+    _write_region_rows(idx, A, B, b, packed)
+    return packed
+
+
+@numba.njit(cache=True)
+def _write_region_rows(idx, A, B, b, packed):
+    """The region's rows (rows_A, rows_b) into a law buffer from its K, k and L, l."""
+    na, nt, nz = idx.size, B.shape[1], A.shape[1]
     m = b.size
-    packed = np.empty(size * (nt + 1) + m * (nt + 1))
+    size = nz + na
+    is_active = np.zeros(m, np.bool_)
+    is_active[idx] = True
+    inactive = np.flatnonzero(~is_active)
     K = packed[:nz * nt].reshape(nz, nt)
     k = packed[nz * nt:nz * (nt + 1)]
     L = packed[nz * (nt + 1):nz * (nt + 1) + na * nt].reshape(na, nt)
     l = packed[nz * (nt + 1) + na * nt:size * (nt + 1)]
     rows_A = packed[size * (nt + 1):size * (nt + 1) + m * nt].reshape(m, nt)
     rows_b = packed[size * (nt + 1) + m * nt:]
-    K[:] = X[:nz, :nt]
-    k[:] = X[:nz, nt]
-    L[:] = X[nz:, :nt]
-    l[:] = X[nz:, nt]
     for r in range(inactive.size):
         row = inactive[r]
         for j in range(nt):
@@ -189,7 +223,6 @@ def _law_arrays(idx, H, f, F, A, B, b):
         for j in range(nt):
             rows_A[inactive.size + i, j] = -L[i, j]
         rows_b[inactive.size + i] = l[i]
-    return packed
 
 
 @numba.njit(cache=True)

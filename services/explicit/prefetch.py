@@ -76,49 +76,63 @@ def _serve(problem: MPQP, P: np.ndarray, p: np.ndarray, jobs: Connection, answer
     while True:
         try:
             actives, starts = pickle.loads(jobs.recv_bytes())
-            built = [facets_from_starts(algebra.law(active), points, P, p) if algebra.independent(active)
-                     else NOT_BUILT for active, points in zip(actives, starts, strict=True)]
+            built: list[tuple[polytope.Facets | str, np.ndarray | None]] = []
+            for active, points in zip(actives, starts, strict=True):
+                if algebra.independent(active):
+                    law = algebra.law(active)
+                    built.append((facets_from_starts(law, points, P, p), law.head))
+                else:
+                    built.append((NOT_BUILT, None))
             answers.send_bytes(pickle.dumps(_pack(built), protocol=pickle.HIGHEST_PROTOCOL))
         except (EOFError, BrokenPipeError):
             return
 
 
-def _pack(answers: list[polytope.Facets | str]) -> tuple[np.ndarray, np.ndarray]:
-    """A batch of answers as one integer and one float array: unpickling six small arrays an answer
-    cost the exploration ~35 µs each, more than it spared."""
+def _pack(answers: list[tuple[polytope.Facets | str, np.ndarray | None]]) -> tuple[np.ndarray, np.ndarray]:
+    """A batch of answers, each with its law's head (``ActiveSetLaw.head``; None for a set that fails
+    LICQ), as one integer and one float array: unpickling six small arrays an answer cost the
+    exploration ~35 µs each, more than it spared."""
     ints: list[np.ndarray] = [np.empty(0, np.int64)]
     floats: list[np.ndarray] = [np.empty(0)]
-    for answer in answers:
+    for answer, head in answers:
+        head_size = 0 if head is None else head.size
         if isinstance(answer, str) or answer is None:
             kind = _KIND_NOT_BUILT if isinstance(answer, str) else _KIND_LOWER_DIMENSIONAL
-            ints.append(np.array([kind, 0]))
-            continue
-        rows, A, b, points, centre, radius = answer
-        ints += [np.array([_KIND_FACETS, rows.size]), rows]
-        floats += [A.ravel(), b, points.ravel(), centre, np.array([radius])]
+            ints.append(np.array([kind, 0, head_size]))
+        else:
+            rows, A, b, points, centre, radius = answer
+            ints += [np.array([_KIND_FACETS, rows.size, head_size]), rows]
+            floats += [A.ravel(), b, points.ravel(), centre, np.array([radius])]
+        if head is not None:
+            floats.append(head)
     return np.concatenate(ints).astype(np.int64), np.concatenate(floats)
 
 
-def _unpack(ints: np.ndarray, floats: np.ndarray, n: int) -> list[polytope.Facets | str]:
-    """The answers of :func:`_pack`, in a parameter space of dimension n (views of the two arrays)."""
-    answers: list[polytope.Facets | str] = []
+def _unpack(ints: np.ndarray, floats: np.ndarray, n: int
+            ) -> list[tuple[polytope.Facets | str, np.ndarray | None]]:
+    """The answers of :func:`_pack` and their laws' heads, in a parameter space of dimension n (views of
+    the two arrays)."""
+    answers: list[tuple[polytope.Facets | str, np.ndarray | None]] = []
     at = put = 0
     head = ints.tolist()
     while at < len(head):
-        kind, k = head[at], head[at + 1]
-        at += 2
+        kind, k, head_size = head[at], head[at + 1], head[at + 2]
+        at += 3
+        answer: polytope.Facets | str
         if kind != _KIND_FACETS:
-            answers.append(NOT_BUILT if kind == _KIND_NOT_BUILT else None)
-            continue
-        rows = ints[at:at + k]
-        at += k
-        e1 = put + k * n
-        e2 = e1 + k
-        e3 = e2 + k * n
-        e4 = e3 + n
-        answers.append((rows, floats[put:e1].reshape(k, n), floats[e1:e2], floats[e2:e3].reshape(k, n),
-                        floats[e3:e4], float(floats[e4])))
-        put = e4 + 1
+            answer = NOT_BUILT if kind == _KIND_NOT_BUILT else None
+        else:
+            rows = ints[at:at + k]
+            at += k
+            e1 = put + k * n
+            e2 = e1 + k
+            e3 = e2 + k * n
+            e4 = e3 + n
+            answer = (rows, floats[put:e1].reshape(k, n), floats[e1:e2], floats[e2:e3].reshape(k, n),
+                      floats[e3:e4], float(floats[e4]))
+            put = e4 + 1
+        answers.append((answer, floats[put:put + head_size] if head_size else None))
+        put += head_size
     return answers
 
 
@@ -163,6 +177,7 @@ class RegionPrefetch:
         self._pages_in_flight = 0
         self._asked: set[tuple[int, ...]] = set()  # answered by answer(), with facets or NOT_BUILT
         self._answered: dict[tuple[int, ...], polytope.Facets] = {}
+        self._heads: dict[tuple[int, ...], np.ndarray] = {}  # of the laws answered, until taken
         self._failed = False
 
     def __enter__(self) -> RegionPrefetch:
@@ -185,8 +200,14 @@ class RegionPrefetch:
         if active not in self._answered:
             self._read_arrived()
         self._asked.add(active)
+        self._heads.pop(active, None)
         self._pump()
         return self._answered.pop(active, NOT_BUILT)
+
+    def law_head(self, active: tuple[int, ...]) -> np.ndarray | None:
+        """The head of ``active``'s law (``ActiveSetLaw.head``) if its answer has arrived (taken: asked
+        again, it is None), else None; nothing is read from the pipe for it."""
+        return self._heads.pop(active, None)
 
     def _pump(self) -> None:
         """Send batches from the backlog while the pipe has room: whole batches, or what there is when
@@ -218,9 +239,13 @@ class RegionPrefetch:
                 answers = _unpack(*pickle.loads(self._answers.recv_bytes()), self._ntheta)
                 actives, pages = self._in_flight.pop(0)
                 self._pages_in_flight -= pages
-                for active, answer in zip(actives, answers, strict=True):
-                    if answer is not NOT_BUILT and active not in self._asked:  # else built already
+                for active, (answer, head) in zip(actives, answers, strict=True):
+                    if active in self._asked:  # built already
+                        continue
+                    if answer is not NOT_BUILT:
                         self._answered[active] = answer
+                    if head is not None:
+                        self._heads[active] = head
         except (EOFError, OSError):
             self._failed = True  # the exploration goes on alone
 

@@ -35,7 +35,7 @@ from ._settings import (
     RADIUS_TOL,
     SolverSettings,
 )
-from .active_index import WORD_BITS, ActiveSetIndex, lookup, mask_of, words_for
+from .active_index import WORD_BITS, ActiveSetIndex, insert, lookup, mask_of, words_for
 from .active_set import ActiveSetAlgebra, ActiveSetLaw
 from .dual_qp import INFEASIBLE, OPTIMAL, DualActiveSetQP, DualResult
 from .errors import InfeasibleProblemError, InvalidProblemError, RegionLimitExceeded, TimeLimitExceeded
@@ -491,7 +491,8 @@ def _new_guesses(kinds, indices, offset, count, mask, full, closed_keys, closed_
                  guessed_values, A, b, points, steps, centred):
     """The facets of a region (its ``count`` rows from ``offset`` in the row store, its active set
     ``mask``) across which lies a combinatorial neighbour neither built, nor failing LICQ
-    (``closed_*``), nor guessed before (``guessed_*``), in row order; none across a parameter-set row,
+    (``closed_*``), nor guessed before (``guessed_*``, which receives them: room for ``count`` more
+    must be reserved), in row order; none across a parameter-set row,
     nor across a primal row when the active set is ``full``. With ``centred``, for each of them also
     the starts of :func:`_starts_across` and then the facet's centre, as one array (rows × (steps + 2)
     × nθ): as one call, where each facet's guess, centre and starts had taken several numpy calls."""
@@ -509,7 +510,9 @@ def _new_guesses(kinds, indices, offset, count, mask, full, closed_keys, closed_
             guess[i // WORD_BITS] |= bit
         else:
             guess[i // WORD_BITS] &= ~bit
-        if lookup(closed_keys, closed_values, guess) >= 0 or lookup(guessed_keys, guessed_values, guess) >= 0:
+        if lookup(closed_keys, closed_values, guess) >= 0:
+            continue
+        if not insert(guessed_keys, guessed_values, guess, 1):
             continue
         rows[found] = row
         found += 1
@@ -653,7 +656,7 @@ class _Explorer:
             return None
         self.seen.add(active)
         self._closed[active] = 1
-        law = law or self.algebra.law(active)
+        law = law or self._law(active)
         found = self._facets(law, interior)
         if found is None:
             return None
@@ -680,6 +683,12 @@ class _Explorer:
         self._check_limits()
         self._report()
         return number
+
+    def _law(self, active: tuple[int, ...]) -> ActiveSetLaw:
+        """The law of ``active`` (which satisfies LICQ): from its head when the prefetch computed it (the
+        same numbers, without the KKT solve)."""
+        head = None if self.prefetch is None else self.prefetch.law_head(active)
+        return self.algebra.law(active) if head is None else self.algebra.law_from_head(active, head)
 
     def _index_region(self, active: tuple[int, ...], number: int) -> None:
         self.region_of_active[active] = number
@@ -723,16 +732,17 @@ class _Explorer:
         (|𝒜| = n_z) fails LICQ: the neighbour there is an exchange, found by a point solve."""
         region = self.regions[number]
         active = region.active
+        self._guessed.reserve(len(region.kinds))
         rows, starts = _new_guesses(*self.rows.origins(), region.offset, len(region.kinds),
                                     self.laws.masks()[number], len(active) == self.problem.nz,
                                     self._closed.keys, self._closed.values, self._guessed.keys,
                                     self._guessed.values, region.A, region.b, region.points, _STEP_ARRAY,
                                     self.prefetch is not None)
+        self._guessed.inserted(rows.size)
         for q, row in enumerate(rows.tolist()):
             kind, index = region.kinds[row], region.indices[row]
             guess = _with(active, index) if kind == 0 else _without(active, active.index(index))
             self._guessed_at[guess] = (number, row)
-            self._guessed[guess] = 1
             if self.prefetch is not None:
                 self._centres.setdefault(number, {})[row] = starts[q, -1]
                 self.prefetch.send(guess, starts[q, :-1])
@@ -934,7 +944,11 @@ class _Explorer:
         if guess in self.seen or guess in self._dependent:
             return None
         if self._last_guess[0] != guess:
-            law = self.algebra.law(guess) if independent or self.algebra.independent(guess) else None
+            head = None if self.prefetch is None else self.prefetch.law_head(guess)
+            if head is not None:  # the prefetch found it satisfies LICQ
+                law = self.algebra.law_from_head(guess, head)
+            else:
+                law = self.algebra.law(guess) if independent or self.algebra.independent(guess) else None
             if law is None:
                 self._dependent.add(guess)
                 self._closed[guess] = 1

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from services.explicit.active_index import WORD_BITS, ActiveSetIndex, lookup, mask_of, words_for
+from services.explicit.active_index import WORD_BITS, ActiveSetIndex, insert, lookup, mask_of, words_for
 
 
 @given(st.integers(1, 200), st.data())
@@ -70,3 +70,22 @@ def test_sets_that_differ_only_beyond_the_first_word_stay_apart() -> None:
         oracle[active] = len(oracle)
         index[active] = oracle[active]
     assert all(index.get(active) == value for active, value in oracle.items())
+
+
+def test_sets_a_kernel_inserts_within_the_reserved_room_are_all_found() -> None:
+    """What the exploration's guess kernel does: reserve room, insert masks directly, count them. The
+    table grows at the reservation, not in the kernel, so it is never more than half full."""
+    rng = np.random.default_rng(1)
+    index, oracle = ActiveSetIndex(90), set()
+    for _ in range(40):
+        batch = [tuple(sorted(set(rng.integers(0, 90, size=rng.integers(0, 6)).tolist())))
+                 for _ in range(int(rng.integers(1, 200)))]
+        index.reserve(len(batch))
+        slots = index.values.size
+        new = sum(insert(index.keys, index.values, mask_of(np.array(a, dtype=np.int64), index.words), 1)
+                  for a in batch)
+        index.inserted(new)
+        oracle.update(batch)
+        assert index.values.size == slots and 2 * len(index) <= slots
+    assert len(index) == len(oracle)
+    assert all(index.get(active) == 1 for active in oracle)

@@ -18,6 +18,7 @@ from hypothesis import strategies as st
 from services.explicit import ExplicitLaw, RegionLimitExceeded, SolverSettings, solve
 from services.explicit import prefetch as prefetch_module
 from services.explicit._settings import PREFETCH_AFTER_REGIONS
+from services.explicit.active_set import ActiveSetAlgebra
 from services.explicit.prefetch import NOT_BUILT, RegionPrefetch, _pack, _unpack
 from tests.explicit.test_solver import _mpqp1_problem
 
@@ -163,9 +164,12 @@ def _answers(draw: st.DrawFn) -> tuple[int, list]:
     n = draw(st.integers(1, 8))
     answers: list = []
     for _ in range(draw(st.integers(0, 6))):
-        kind = draw(st.sampled_from(["facets", "lower", "skipped"]))
+        kind = draw(st.sampled_from(["facets", "lower", "skipped", "dependent"]))
+        head_size = 0 if kind == "dependent" else draw(st.integers(1, 40))
+        head = None if kind == "dependent" else np.array(
+            draw(st.lists(_floats, min_size=head_size, max_size=head_size)))
         if kind != "facets":
-            answers.append(None if kind == "lower" else NOT_BUILT)
+            answers.append((None if kind == "lower" else NOT_BUILT, head))
             continue
         k = draw(st.integers(1, 5))
         size = 2 * k * n + k + n + 1
@@ -173,19 +177,43 @@ def _answers(draw: st.DrawFn) -> tuple[int, list]:
         rows = np.array(draw(st.lists(st.integers(0, 99), min_size=k, max_size=k)), dtype=np.int64)
         A, b = values[:k * n].reshape(k, n), values[k * n:k * n + k]
         points = values[k * n + k:2 * k * n + k].reshape(k, n)
-        answers.append((rows, A, b, points, values[-n - 1:-1], float(values[-1])))
+        answers.append(((rows, A, b, points, values[-n - 1:-1], float(values[-1])), head))
     return n, answers
 
 
 @settings(max_examples=100, deadline=None)
 @given(_answers())
 def test_packed_answers_unpack_to_themselves(case: tuple[int, list]) -> None:
+    """Each answer and its law's head (None for a set failing LICQ) come back in order, bit for bit."""
     n, answers = case
     unpacked = _unpack(*_pack(answers), n)
     assert len(unpacked) == len(answers)
-    for got, sent in zip(unpacked, answers, strict=True):
+    for (got, got_head), (sent, sent_head) in zip(unpacked, answers, strict=True):
+        if sent_head is None:
+            assert got_head is None
+        else:
+            np.testing.assert_array_equal(got_head, sent_head)
         if sent is None or isinstance(sent, str):
             assert got is sent
             continue
         for got_part, sent_part in zip(got, sent, strict=True):
             np.testing.assert_array_equal(got_part, sent_part)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_a_law_rebuilt_from_its_head_is_the_same_to_the_bit(seed: int) -> None:
+    """The exploration takes a prefetched law's head and rewrites the region's rows itself: every
+    array must equal the law computed whole, or the partition would depend on which process built it."""
+    problem = _mpqp1_problem(_PROBLEM).scaled()[0]
+    algebra = ActiveSetAlgebra(problem)
+    rng = np.random.default_rng(seed)
+    active = tuple(sorted(rng.choice(problem.m, size=int(rng.integers(0, problem.nz + 1)), replace=False)
+                          .tolist()))
+    if not algebra.independent(active):
+        return
+    whole = algebra.law(active)
+    rebuilt = algebra.law_from_head(active, whole.head.copy())
+    assert rebuilt.active == whole.active and whole.head.size == algebra.head_size(active)
+    for name in ("K", "k", "L", "l", "rows_A", "rows_b", "head"):
+        assert getattr(rebuilt, name).tobytes() == getattr(whole, name).tobytes(), name
