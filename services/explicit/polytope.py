@@ -30,6 +30,12 @@ _RADIUS_CAP = 10.0
 #: How far the upper bound that the ascent's multipliers give may lie above the Chebyshev radius it
 #: reached, for that radius to count as the optimum: far below ``RADIUS_TOL``, which it decides.
 _CHEBYSHEV_GAP = 1e-12
+#: How far along c the ascent of :func:`support_by_ascent` may go beyond its start: more than any
+#: support of a set in the scaled box [−1, 1]^nθ can rise (2 √nθ at most, for a unit normal).
+_SUPPORT_CAP = 1e3
+#: How far the end of that ascent may violate a row (unit norm) and still decide the support: far
+#: below ``RADIUS_TOL``, to which supports are compared.
+_SUPPORT_FEASIBILITY = 1e-10
 #: Rows with a smaller norm are constant: 0 ≤ b.
 _ZERO_ROW = 1e-12
 #: Newton steps towards a region's analytic centre.
@@ -586,6 +592,47 @@ def _chebyshev_from(A, b, start):
             residual[c] -= weight * M[row, c]
     gap = upper - y[n] + np.sqrt((residual * residual).sum()) * _RADIUS_CAP
     return gap <= _CHEBYSHEV_GAP * max(1.0, abs(y[n])), y[:n].copy(), y[n]
+
+
+@numba.njit(cache=True)
+def support_by_ascent(G: np.ndarray, g: np.ndarray, c: np.ndarray, start: np.ndarray) -> tuple[bool, float]:
+    """max cᵀx  s.t.  G x ≤ g  (unit rows and unit c) by the ascent of :func:`_ascend`, from a feasible
+    ``start``: c is the ascent's row, relaxed by ``_SUPPORT_CAP``. Returns (decided, value). It is
+    decided when the ascent ends at a point its multipliers certify: λ ≥ 0 on its tight rows, with
+    Σ λ_w g_w = c to ``FACET_STATIONARY``, so that no feasible x goes further along c (LP duality);
+    otherwise (the cap reached, or the ascent failed) an LP solver must decide."""
+    m, n = G.shape
+    M = np.empty((m + 1, n))
+    M[:m] = G
+    M[m] = c
+    beta = np.empty(m + 1)
+    beta[:m] = g
+    y = start.copy()
+    beta[m] = c @ y
+    Ay = M @ y
+    W = np.empty(n, np.int64)
+    lam = np.zeros(n)
+    in_w = np.zeros(m + 1, np.bool_)
+    status, k = _ascend(M, np.ascontiguousarray(M.T), beta, np.ones(m + 1, np.bool_), m, _SUPPORT_CAP,
+                        np.inf, FACET_ASCENT_ITERATIONS_PER_ROW * (m + 1) + FACET_ASCENT_ITERATIONS, y, W, 0,
+                        np.zeros((n, n)), np.zeros((n, n)), in_w, Ay, np.zeros(n), np.zeros(m + 1),
+                        np.zeros(n), lam)
+    if status != 0 or in_w[m]:
+        return False, np.nan
+    residual = c.copy()
+    for r in range(k):
+        if lam[r] < -FACET_MULTIPLIER_SIGN:
+            return False, np.nan
+        for col in range(n):
+            residual[col] -= lam[r] * M[W[r], col]
+    if np.sqrt((residual * residual).sum()) > FACET_STATIONARY:
+        return False, np.nan
+    # A start off the polytope (the optimiser at a point just outside a region, through rows of norm
+    # 10⁴: MPQP1 #7) can leave the end off it, where cᵀx may exceed the support.
+    for i in range(m):
+        if Ay[i] > beta[i] + _SUPPORT_FEASIBILITY:
+            return False, np.nan
+    return True, c @ y
 
 
 @numba.njit(cache=True)

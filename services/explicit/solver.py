@@ -206,6 +206,10 @@ class _LawStore:
         self.active_sets.append(law.active)
         return start
 
+    def optimiser(self, region: int, s: np.ndarray) -> np.ndarray:
+        """z = K s + k of region ``region`` at s."""
+        return self._K[region] @ s + self._k[region]
+
     def multipliers(self, offset: int, count: int) -> tuple[np.ndarray, np.ndarray]:
         """(L, l) of the ``count`` multipliers from ``offset`` (views, valid until the next append)."""
         return self._L[offset:offset + count], self._l[offset:offset + count]
@@ -614,6 +618,8 @@ class _Explorer:
         self.rng = np.random.default_rng(0)
         self._supports: dict[bytes, float | None] = {}  # h(a) by _normal_key(a); None: no LP optimum
         self._support_lp: FixedPolytopeLP | None = None  # over (z, s), made at the first support
+        # The rows of that LP, (G, g), and at unit norm, made at the first support.
+        self._support_rows: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
         self._last_guess: tuple[tuple[int, ...] | None, ActiveSetLaw | None] = (None, None)
         self._dependent: set[tuple[int, ...]] = set()  # guessed active sets that fail LICQ
         # With processes=2, each combinatorial neighbour guessed and not built yet: the (region, facet)
@@ -914,7 +920,9 @@ class _Explorer:
                 if step != _STEPS[-1] and self._feasible(point + _STEPS[-1] * normal):
                     continue
                 self.boundary.append((normal, float(region.b[row])))
-                self._support_value(normal)  # so that the facets on this hyperplane need no crossing
+                # So that the facets on this hyperplane need no crossing; from the facet's centre and
+                # its optimiser there, a point of the LP's polytope.
+                self._support_value(normal, np.r_[self.laws.optimiser(number, point), point])
                 return
             if neighbour is None:
                 return
@@ -1104,18 +1112,31 @@ class _Explorer:
         h = self._supports.get(_normal_key(normal))
         return h is not None and abs(offset - h) <= RADIUS_TOL
 
-    def _support_value(self, a: np.ndarray) -> float | None:
-        """h(a) = max aᵀs  s.t.  A z − B s ≤ b,  P s ≤ p  (the support of 𝓕 along a), by LP; None when
-        the LP finds no optimum."""
+    def _support_value(self, a: np.ndarray, start: np.ndarray | None = None) -> float | None:
+        """h(a) = max aᵀs  s.t.  A z − B s ≤ b,  P s ≤ p  (the support of 𝓕 along a); None when the LP
+        finds no optimum. From ``start``, a feasible (z, s), by the compiled ascent when its multipliers
+        certify the optimum (``polytope.support_by_ascent``: ~10× faster than HiGHS's warm-started
+        simplex, which MPQP1 #88 ran 10⁴ times), else by HiGHS."""
         key = _normal_key(a)
         if key not in self._supports:
-            if self._support_lp is None:
-                p = self.problem
+            p = self.problem
+            if self._support_rows is None:
                 parameter_rows = np.hstack([np.zeros((self.P.shape[0], p.nz)), self.P])
-                self._support_lp = FixedPolytopeLP(np.vstack([np.hstack([p.A, -p.B]), parameter_rows]),
-                                                   np.concatenate([p.b, self.p]))
-            x = self._support_lp(np.r_[np.zeros(self.problem.nz), -a])
-            self._supports[key] = None if x is None else float(a @ x[self.problem.nz:])
+                G = np.vstack([np.hstack([p.A, -p.B]), parameter_rows])
+                g = np.concatenate([p.b, self.p])
+                G_unit, g_unit, _ = polytope.normalise(G, g)
+                self._support_rows = (G, g, G_unit, g_unit)
+            G, g, G_unit, g_unit = self._support_rows
+            cost = np.r_[np.zeros(p.nz), a]
+            decided, h = False, 0.0
+            if start is not None:
+                decided, h = polytope.support_by_ascent(G_unit, g_unit, cost, start)
+            if not decided:
+                if self._support_lp is None:
+                    self._support_lp = FixedPolytopeLP(G, g)
+                x = self._support_lp(-cost)
+                h = None if x is None else float(a @ x[p.nz:])
+            self._supports[key] = h
         return self._supports[key]
 
     def _support(self, a: np.ndarray, c: float) -> float | None:

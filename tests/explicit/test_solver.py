@@ -544,3 +544,31 @@ def test_the_region_scan_finds_the_first_tight_container_else_the_first_loose_on
     assert store.first_containing(s, tol, loose if loose_given else None) == expected
     # With no region within the tight tolerance, the loose answer alone.
     assert store.first_containing(s, -2.0, loose) == (near[0] if near else None)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(2, 12), st.integers(0, 2**32 - 1), st.booleans())
+def test_the_support_ascent_meets_the_lp_optimum(n: int, seed: int, on_boundary: bool) -> None:
+    """polytope.support_by_ascent against HiGHS on random bounded polytopes {G x ≤ g} (unit rows), from an
+    interior start or, as the exploration starts it, a point on the boundary (the optimum of another
+    objective): it must decide these well-conditioned LPs, and then equal HiGHS's optimum."""
+    from services.explicit import polytope
+    from services.explicit._lp import linprog
+
+    rng = np.random.default_rng(seed)
+    normals = rng.standard_normal((4 * n, n))
+    G = np.vstack([np.eye(n), -np.eye(n), normals])
+    g = np.r_[np.ones(2 * n), rng.uniform(0.3, 2.0, normals.shape[0]) * np.linalg.norm(normals, axis=1)]
+    G, g, _ = polytope.normalise(G, g)
+    free = np.full(n, np.inf)
+    start = np.zeros(n)
+    if on_boundary:
+        start = linprog(rng.standard_normal(n), G, g, -free, free)
+        assert start is not None
+    c = rng.standard_normal(n)
+    c /= np.linalg.norm(c)
+    decided, h = polytope.support_by_ascent(G, g, c, start)
+    x = linprog(-c, G, g, -free, free)
+    assert x is not None and decided
+    assert abs(h - c @ x) <= 1e-7 * max(1.0, abs(h))
+    assert h >= c @ start - 1e-12
