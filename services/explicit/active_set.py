@@ -72,10 +72,6 @@ class ActiveSetAlgebra:
                              self._b)
         return self._views(active, packed)
 
-    def head_size(self, active: tuple[int, ...]) -> int:
-        """Numbers in the head of ``active``'s law (:meth:`law_from_head`)."""
-        return (self._nz + len(active)) * (self._nt + 1)
-
     def law_from_head(self, active: tuple[int, ...], head: np.ndarray) -> ActiveSetLaw:
         """:meth:`law` of ``active`` from its head, (K, k, L, l) flattened as ``ActiveSetLaw.head`` holds
         them (another process's, say): the region's rows are rewritten from them by the same

@@ -598,9 +598,10 @@ def _chebyshev_from(A, b, start):
 def support_by_ascent(G: np.ndarray, g: np.ndarray, c: np.ndarray, start: np.ndarray) -> tuple[bool, float]:
     """max cᵀx  s.t.  G x ≤ g  (unit rows and unit c) by the ascent of :func:`_ascend`, from a feasible
     ``start``: c is the ascent's row, relaxed by ``_SUPPORT_CAP``. Returns (decided, value). It is
-    decided when the ascent ends at a point its multipliers certify: λ ≥ 0 on its tight rows, with
-    Σ λ_w g_w = c to ``FACET_STATIONARY``, so that no feasible x goes further along c (LP duality);
-    otherwise (the cap reached, or the ascent failed) an LP solver must decide."""
+    decided when the ascent ends at a point of the polytope (to ``_SUPPORT_FEASIBILITY``) that its
+    multipliers certify: λ ≥ 0 on its tight rows G_w, with Σ λ_w G_w = c to ``FACET_STATIONARY``, so
+    that no feasible x goes further along c (LP duality); otherwise (the cap reached, or the ascent
+    failed) an LP solver must decide."""
     m, n = G.shape
     M = np.empty((m + 1, n))
     M[:m] = G

@@ -496,10 +496,10 @@ def _new_guesses(kinds, indices, offset, count, mask, full, closed_keys, closed_
     """The facets of a region (its ``count`` rows from ``offset`` in the row store, its active set
     ``mask``) across which lies a combinatorial neighbour neither built, nor failing LICQ
     (``closed_*``), nor guessed before (``guessed_*``, which receives them: room for ``count`` more
-    must be reserved), in row order; none across a parameter-set row,
-    nor across a primal row when the active set is ``full``. With ``centred``, for each of them also
-    the starts of :func:`_starts_across` and then the facet's centre, as one array (rows × (steps + 2)
-    × nθ): as one call, where each facet's guess, centre and starts had taken several numpy calls."""
+    must be reserved), in row order. None lies across a parameter-set row, nor across a primal row
+    when the active set is ``full``. With ``centred``, for each of them also the starts of
+    :func:`_starts_across` and then the facet's centre, as one array (rows × (steps + 2) × nθ): one
+    call, where each facet's guess, centre and starts had taken several numpy calls."""
     rows = np.empty(count, np.int64)
     found = 0
     guess = np.empty(mask.size, np.int64)
@@ -1114,9 +1114,9 @@ class _Explorer:
 
     def _support_value(self, a: np.ndarray, start: np.ndarray | None = None) -> float | None:
         """h(a) = max aᵀs  s.t.  A z − B s ≤ b,  P s ≤ p  (the support of 𝓕 along a); None when the LP
-        finds no optimum. From ``start``, a feasible (z, s), by the compiled ascent when its multipliers
-        certify the optimum (``polytope.support_by_ascent``: ~10× faster than HiGHS's warm-started
-        simplex, which MPQP1 #88 ran 10⁴ times), else by HiGHS."""
+        finds no optimum. From ``start``, a point (z, s) of the LP's polytope (to rounding), by the
+        compiled ascent when its multipliers certify the optimum (``polytope.support_by_ascent``: ~15×
+        faster than HiGHS's warm-started simplex, which MPQP1 #88 ran 10⁴ times), else by HiGHS."""
         key = _normal_key(a)
         if key not in self._supports:
             p = self.problem

@@ -214,6 +214,7 @@ def test_a_law_rebuilt_from_its_head_is_the_same_to_the_bit(seed: int) -> None:
         return
     whole = algebra.law(active)
     rebuilt = algebra.law_from_head(active, whole.head.copy())
-    assert rebuilt.active == whole.active and whole.head.size == algebra.head_size(active)
+    assert rebuilt.active == whole.active
+    assert whole.head.size == (problem.nz + len(active)) * (problem.ntheta + 1)  # K, k, L, l
     for name in ("K", "k", "L", "l", "rows_A", "rows_b", "head"):
         assert getattr(rebuilt, name).tobytes() == getattr(whole, name).tobytes(), name
