@@ -690,11 +690,14 @@ class _Explorer:
         self._report()
         return number
 
-    def _law(self, active: tuple[int, ...]) -> ActiveSetLaw:
-        """The law of ``active`` (which satisfies LICQ): from its head when the prefetch computed it (the
-        same numbers, without the KKT solve)."""
+    def _law(self, active: tuple[int, ...], licq_known: bool = True) -> ActiveSetLaw | None:
+        """The law of ``active``: from its head when the prefetch computed it (the same numbers, without
+        the KKT solve; the prefetch built it only if it satisfies LICQ). Unless ``licq_known``, None
+        when ``active`` fails LICQ."""
         head = None if self.prefetch is None else self.prefetch.law_head(active)
-        return self.algebra.law(active) if head is None else self.algebra.law_from_head(active, head)
+        if head is not None:
+            return self.algebra.law_from_head(active, head)
+        return self.algebra.law(active) if licq_known or self.algebra.independent(active) else None
 
     def _index_region(self, active: tuple[int, ...], number: int) -> None:
         self.region_of_active[active] = number
@@ -952,11 +955,7 @@ class _Explorer:
         if guess in self.seen or guess in self._dependent:
             return None
         if self._last_guess[0] != guess:
-            head = None if self.prefetch is None else self.prefetch.law_head(guess)
-            if head is not None:  # the prefetch found it satisfies LICQ
-                law = self.algebra.law_from_head(guess, head)
-            else:
-                law = self.algebra.law(guess) if independent or self.algebra.independent(guess) else None
+            law = self._law(guess, licq_known=independent)
             if law is None:
                 self._dependent.add(guess)
                 self._closed[guess] = 1
