@@ -106,3 +106,24 @@ def test_certificate_proves_infeasibility_only_where_it_holds() -> None:
     assert not test.proves_infeasible(result.certificate, np.array([2.0]))
     feasible = qp(np.array([2.0]))
     assert feasible.status == OPTIMAL and feasible.z == pytest.approx([1.0]) and feasible.active == (1,)
+
+
+#: Points of MPQP1 #51 (scaled θ, exact bits) where z from λ_W solved by G_WW missed rows of W by more
+#: than DUAL_QP_FEASIBILITY allows (H spans many decades there), so the method left them to piqp; found
+#: among the first 1004 point solves of its exploration, 136 of which were such.
+ILL_CONDITIONED_THETAS = (
+    ("0x0.0p+0",) * 7,
+    ("-0x1.c42cb7b8a9e96p-6", "-0x1.9ecf341be9d02p-4", "0x1.8106960b2d56dp-4", "0x1.fbb7cbc87d4c5p-5",
+     "0x1.3f8fe8bafe030p-3", "-0x1.a5f79b2851876p-2", "-0x1.25d53a27005bcp-2"),
+    ("0x1.92ab41f5226a1p-5", "-0x1.11f50ada4cd1ap-5", "0x1.00321564eceedp-6", "-0x1.a0bc699ec5b74p-7",
+     "-0x1.64c59feb43624p-4", "0x1.e5e10dcc7c99ap-9", "0x1.b0c92b3d2d183p-6"),
+)
+
+
+@pytest.mark.skipif(not MPQP1_PATH.exists(), reason="MPQP1 benchmark data not present")
+@pytest.mark.parametrize("point", ILL_CONDITIONED_THETAS)
+def test_the_kkt_system_in_plain_coordinates_settles_what_g_ww_misses(point: tuple[str, ...]) -> None:
+    scaled, _, _ = load_mpqp1()[50].problem.scaled()
+    theta = np.array([float.fromhex(v) for v in point])
+    # _check holds z, and the active set when strict, against the oracle
+    assert _check(scaled, DualActiveSetQP(scaled), ActiveSetAlgebra(scaled), theta) == OPTIMAL
