@@ -103,27 +103,29 @@ class ActiveSetAlgebra:
         satisfying stationarity are found by NNLS, whose support is a linearly independent set
         (Carathéodory), which is exactly what a critical region needs when LICQ fails at θ.
         """
-        p = self.problem
-        candidates, gradient = _candidates_and_gradient(self._A, self._b, self._B, self._H, self._f, self._F,
-                                                        kernel_array(z), kernel_array(theta),
-                                                        ACTIVE_CANDIDATE_SLACK)
+        candidates, columns, rhs, threshold = _nnls_system(
+            self._A, self._b, self._B, self._H, self._f, self._F, kernel_array(z), kernel_array(theta),
+            ACTIVE_CANDIDATE_SLACK, ACTIVE_SUPPORT_MULTIPLIER)
         if candidates.size == 0:
             return ()
-        multipliers, _ = scipy.optimize.nnls(p.A[candidates].T, -gradient)
-        support = candidates[multipliers > ACTIVE_SUPPORT_MULTIPLIER * max(1.0, np.abs(gradient).max())]
-        active = tuple(int(i) for i in np.sort(support))
+        multipliers, _ = scipy.optimize.nnls(columns, rhs)
+        # Plain lists: numpy's masking, sorting and searching cost ~30 µs on these ~5 entries, as much
+        # as the NNLS, and the exploration identifies ~20 000 sets on MPQP1 #28.
+        weight = dict(zip(candidates.tolist(), multipliers.tolist(), strict=True))
+        active = tuple(i for i, w in weight.items() if w > threshold)  # ascending, as the candidates
         while not self.independent(active):
             # NNLS may keep a dependent column with a tiny weight; dropping the weakest restores LICQ.
-            weights = multipliers[np.searchsorted(candidates, active)]
-            active = tuple(a for j, a in enumerate(active) if j != int(np.argmin(weights)))
+            weakest = min(active, key=weight.__getitem__)
+            active = tuple(a for a in active if a != weakest)
         return active
 
 
-
 @numba.njit(cache=True)
-def _candidates_and_gradient(A, b, B, H, f, F, z, theta, slack_tol):
-    """The rows whose slack b + Bθ − A z is at most ``slack_tol`` (1 + |b + Bθ| + |A||z|), ascending, and
-    the gradient H z + f + F θ, at (z, θ): compiled, since numpy's calls cost ~40 µs of a 66 µs
+def _nnls_system(A, b, B, H, f, F, z, theta, slack_tol, support_multiplier):
+    """The NNLS of :meth:`ActiveSetAlgebra.identify` at (z, θ): the candidate rows, whose slack
+    b + Bθ − A z is at most ``slack_tol`` (1 + |b + Bθ| + |A||z|), ascending; their columns A_cᵀ and the
+    right-hand side −∇ = −(H z + f + F θ); and the weight above which a candidate is active,
+    ``support_multiplier`` max(1, |∇|_∞). Compiled, since numpy's calls cost ~40 µs of a 66 µs
     identification (MPQP1 #61)."""
     m, nz = A.shape
     candidates = np.empty(m, np.int64)
@@ -146,7 +148,12 @@ def _candidates_and_gradient(A, b, B, H, f, F, z, theta, slack_tol):
             gradient[r] += H[r, c] * z[c]
         for j in range(theta.size):
             gradient[r] += F[r, j] * theta[j]
-    return candidates[:count].copy(), gradient
+    columns = np.empty((nz, count))
+    for j in range(count):
+        for r in range(nz):
+            columns[r, j] = A[candidates[j], r]
+    threshold = support_multiplier * max(1.0, np.abs(gradient).max())
+    return candidates[:count].copy(), columns, -gradient, threshold
 
 
 @numba.njit(cache=True)
