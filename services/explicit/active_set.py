@@ -157,6 +157,19 @@ def _nnls_system(A, b, B, H, f, F, z, theta, slack_tol, support_multiplier):
 
 
 @numba.njit(cache=True)
+def kkt_matrix(H: np.ndarray, A: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """The KKT matrix [H A_𝒜ᵀ; A_𝒜 0] of the active rows ``rows`` of A."""
+    nz, na = H.shape[0], rows.size
+    kkt = np.zeros((nz + na, nz + na))
+    kkt[:nz, :nz] = H
+    for i in range(na):
+        for c in range(nz):
+            kkt[c, nz + i] = A[rows[i], c]
+            kkt[nz + i, c] = A[rows[i], c]
+    return kkt
+
+
+@numba.njit(cache=True)
 def _law_arrays(idx, H, f, F, A, B, b):
     """(K, k, L, l, rows_A, rows_b) of :class:`ActiveSetLaw` for the active rows ``idx`` (ascending), each
     flattened and concatenated in that order into one buffer, by one solve of the KKT system of the
@@ -165,15 +178,11 @@ def _law_arrays(idx, H, f, F, A, B, b):
     arithmetic."""
     na, nt, nz = idx.size, B.shape[1], H.shape[0]
     size = nz + na
-    kkt = np.zeros((size, size))
+    kkt = kkt_matrix(H, A, idx)
     rhs = np.zeros((size, nt + 1))
-    kkt[:nz, :nz] = H
     rhs[:nz, :nt] = -F
     rhs[:nz, nt] = -f
     for i in range(na):
-        for c in range(nz):
-            kkt[c, nz + i] = A[idx[i], c]
-            kkt[nz + i, c] = A[idx[i], c]
         rhs[nz + i, :nt] = B[idx[i]]
         rhs[nz + i, nt] = b[idx[i]]
     X = np.linalg.solve(kkt, rhs)

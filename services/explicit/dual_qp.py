@@ -36,6 +36,7 @@ from ._settings import (
     DUAL_QP_ITERATIONS_PER_ROW,
     DUAL_QP_MULTIPLIER,
 )
+from .active_set import kkt_matrix
 from .polytope import kernel_array, solve_dense
 from .problem import MPQP
 
@@ -312,22 +313,15 @@ def _kkt_solve(H, f, F, A, theta, h, W, k, z, lam):
     """z and λ_W from [H A_Wᵀ; A_W 0] (z, λ_W) = (−f − Fθ, h_W), in place; False when the elimination
     finds the system singular."""
     nz = H.shape[0]
-    size = nz + k
-    M = np.zeros((size, size))
-    rhs = np.empty(size)
+    rhs = np.empty(nz + k)
     for a in range(nz):
-        for e in range(nz):
-            M[a, e] = H[a, e]
         acc = -f[a]
         for e in range(theta.size):
             acc -= F[a, e] * theta[e]
         rhs[a] = acc
-        for j in range(k):
-            M[a, nz + j] = A[W[j], a]
-            M[nz + j, a] = A[W[j], a]
     for j in range(k):
         rhs[nz + j] = h[W[j]]
-    solved, x = solve_dense(M, rhs)
+    solved, x = solve_dense(kkt_matrix(H, A, W[:k]), rhs)
     if solved:
         z[:] = x[:nz]
         lam[:k] = x[nz:]
